@@ -1,0 +1,5 @@
+"""Figures and reports. Plotting never runs the twin; it draws what it is given."""
+
+from ._figures import plot_simulation
+
+__all__ = ["plot_simulation"]
