@@ -1,4 +1,4 @@
-"""The digital twin of the feed-drive axis (specification: the model page; realisation: docs/model.md)."""
+"""The digital twin of the feed-drive axis (realisation notes: docs/model.md)."""
 
 from ._config import CONFIG_PRESETS, ConfigError, TwinConfig
 from ._parameters import (

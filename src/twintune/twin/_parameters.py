@@ -1,4 +1,4 @@
-"""Typed, immutable parameters of the digital twin (the model page; how it is realised: ``docs/model.md``).
+"""Typed, immutable parameters of the digital twin (realisation notes: ``docs/model.md``).
 
 Every parameter is a field of a frozen, keyword-only dataclass with its unit and meaning in
 the field's metadata; ``__post_init__`` validates each value and raises ``ValueError`` naming
