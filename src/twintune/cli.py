@@ -18,6 +18,7 @@ from rich.table import Table
 
 from . import references
 from .metrics import DISPLAY
+from .optimize import METHODS, check_options
 from .twin import GAIN_NAMES, GAIN_UNITS, ConfigError, Gains, Twin, TwinConfig
 
 __all__ = ["main", "run"]
@@ -162,6 +163,237 @@ def simulate(
         )
     if plot_path is not None:
         _out.print(f"traces written to {plot_path}")
+
+
+def _parse_option(text: str) -> tuple[str, Any]:
+    """KEY=VALUE with VALUE a number, true/false, a comma-separated list of numbers or text."""
+    if "=" not in text:
+        raise UserError(f"--option must be KEY=VALUE, got {text!r}")
+    key, raw = (t.strip() for t in text.split("=", 1))
+    if raw.lower() in ("true", "false"):
+        return key, raw.lower() == "true"
+    for conv in (int, float):
+        try:
+            return key, conv(raw)
+        except ValueError:
+            pass
+    if "," in raw:
+        try:
+            return key, [float(v) for v in raw.split(",")]
+        except ValueError:
+            pass
+    return key, raw
+
+
+def _progress_bar(label: str):
+    """A rich progress bar on stderr; returns (context manager, update function)."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    bar = Progress(
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("evaluations  best maxE {task.fields[best]}"),
+        TimeElapsedColumn(),
+        console=Console(stderr=True),
+        transient=False,
+    )
+    task = bar.add_task(label, total=None, best="-")
+
+    def update(p) -> None:
+        best = f"{p.best_max_error * 1e6:.3f} µm" if p.best_max_error == p.best_max_error else "-"
+        bar.update(task, completed=p.nfev, total=p.budget, best=best)
+
+    return bar, update
+
+
+@cli.command()
+@click.option(
+    "--method",
+    type=click.Choice(list(METHODS)),
+    default="gwo",
+    show_default=True,
+    help="The optimizer.",
+)
+@click.option(
+    "--pop",
+    "pop_size",
+    type=click.IntRange(min=1),
+    default=None,
+    help="Population (points per iteration); default 20.",
+)
+@click.option(
+    "--iters",
+    "iterations",
+    type=click.IntRange(min=1),
+    default=None,
+    help="Iterations; default 100 (the paper's 20 x 100).",
+)
+@click.option(
+    "--budget",
+    type=click.IntRange(min=1),
+    default=None,
+    help="Twin evaluations in all (instead of --iters).",
+)
+@click.option("--seed", type=click.IntRange(min=0), default=1, show_default=True)
+@click.option(
+    "--executor",
+    type=click.Choice(["local", "processes", "dask", "ray"]),
+    default="local",
+    show_default=True,
+    help="Where the batches run: this process (numba threads on all cores), a "
+    "process pool, a Dask cluster or a Ray cluster.",
+)
+@click.option(
+    "--scheduler",
+    default=None,
+    help="Address of a running Dask scheduler or Ray head (default: start a local one).",
+)
+@click.option(
+    "--workers",
+    type=click.IntRange(min=1),
+    default=None,
+    help="Worker processes for processes/dask (default: the number of cores).",
+)
+@click.option(
+    "--reference",
+    "reference_text",
+    default="default",
+    show_default=True,
+    help="The reference to tune on (see `twintune simulate --help`).",
+)
+@click.option("--config", "config_path", type=click.Path(dir_okay=False), default=None)
+@click.option(
+    "--reference-gains",
+    "reference_gains",
+    default="paper-ft",
+    show_default=True,
+    help="The gains whose ITAE and IAU the tuned gains must not exceed (by more than the margins).",
+)
+@click.option("--itae-margin", type=click.FloatRange(min=0), default=0.05, show_default=True)
+@click.option("--iau-margin", type=click.FloatRange(min=0), default=0.05, show_default=True)
+@click.option(
+    "--option",
+    "-o",
+    "raw_options",
+    multiple=True,
+    metavar="KEY=VALUE",
+    help="A method setting, e.g. -o variant=demoting for GWO; repeatable.",
+)
+@click.option(
+    "--out",
+    "out_dir",
+    type=click.Path(file_okay=False),
+    default=None,
+    help="Write results.json into this folder.",
+)
+@click.option("--json", "as_json", is_flag=True, help="Print results.json to stdout.")
+def tune(
+    method: str,
+    pop_size: int | None,
+    iterations: int | None,
+    budget: int | None,
+    seed: int,
+    executor: str,
+    scheduler: str | None,
+    workers: int | None,
+    reference_text: str,
+    config_path: str | None,
+    reference_gains: str,
+    itae_margin: float,
+    iau_margin: float,
+    raw_options: tuple[str, ...],
+    out_dir: str | None,
+    as_json: bool,
+) -> None:
+    """Tune K = [Kp_pos, Kp_vel, Ki_vel, PP2, PP3, f_H] on the twin."""
+    from .study import tune as run_tune
+    from .study import write_results
+    from .tuning import Objective, TuningProblem
+
+    cfg = _load_config(config_path)
+    ref = _parse_reference(reference_text, cfg.control.T_s1)
+    ref_gains = _parse_gains(reference_gains)
+    options = dict(_parse_option(o) for o in raw_options)
+    if scheduler and executor not in ("dask", "ray"):
+        raise UserError(f"--scheduler needs --executor dask or ray, got --executor {executor}")
+    ex_opts: dict[str, Any] = {}
+    if executor in ("dask", "ray"):
+        ex_opts["address"] = scheduler
+    if workers and executor in ("processes", "dask", "ray"):
+        ex_opts["workers"] = workers
+    try:  # check the method's settings before anything runs
+        check_options(method, options).plan(pop_size, iterations, budget)
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+    problem = TuningProblem(
+        Twin(cfg),
+        ref,
+        reference_gains=ref_gains,
+        objective=Objective(itae_margin=itae_margin, iau_margin=iau_margin),
+    )
+    bar, update = _progress_bar(f"{method} seed {seed}")
+    with bar:
+        run = run_tune(
+            problem,
+            method,
+            seed=seed,
+            pop_size=pop_size,
+            iterations=iterations,
+            budget=budget,
+            executor=executor,
+            executor_options=ex_opts,
+            options=options,
+            progress=update,
+            catch_interrupt=True,
+        )
+    path = write_results(run, out_dir) if out_dir else None
+    if as_json:
+        click.echo(json.dumps(run.to_dict(), indent=2))
+    else:
+        _print_tuning(run)
+        if path:
+            _out.print(f"results written to {path}")
+    if run.interrupted:
+        raise click.exceptions.Exit(130)
+
+
+def _print_tuning(run) -> None:
+    from .study import improvement
+
+    table = Table(title=None)
+    table.add_column("gain")
+    table.add_column("unit")
+    table.add_column(run.method, justify="right")
+    table.add_column("reference", justify="right")
+    for name, unit in zip(GAIN_NAMES, GAIN_UNITS, strict=True):
+        table.add_row(
+            name,
+            unit,
+            f"{getattr(run.gains, name):.6g}",
+            f"{getattr(run.reference_gains, name):.6g}",
+        )
+    _out.print(table)
+    m, r = run.metrics, run.reference_metrics
+    rows = Table()
+    for col in ("index", run.method, "reference", "improvement"):
+        rows.add_column(col, justify="right" if col != "index" else "left")
+    for key in ("max_error", "itae", "iau"):
+        label, scale, unit = DISPLAY[key]
+        rows.add_row(
+            f"{label} ({unit})",
+            f"{getattr(m, key) * scale:.4g}",
+            f"{getattr(r, key) * scale:.4g}",
+            f"{improvement(getattr(m, key), getattr(r, key)):+.1f} %",
+        )
+    _out.print(rows)
+    res = run.result
+    _out.print(
+        f"{res.nfev} twin evaluations, {res.nit} iterations, {res.wall_time:.1f} s "
+        f"({res.nfev / max(res.wall_time, 1e-9):.0f} evaluations/s); {res.message}"
+    )
+    if run.touching_bounds:
+        _out.print("best point on a bound: " + "; ".join(run.touching_bounds))
 
 
 @cli.group()
