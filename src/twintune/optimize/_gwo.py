@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import numba as nb
 import numpy as np
 
 from .. import _validate as val
@@ -68,37 +69,66 @@ class GreyWolf(Optimizer):
         self.leader_costs = np.full(3, math.inf)
 
     def _ask(self, max_points: int) -> np.ndarray:
-        # the reference clips at evaluation time and moves from the clipped positions
-        np.clip(self.positions, self.lower, self.upper, out=self.positions)
-        return self.positions[:max_points]
-
-    def _update_leaders(self, X: np.ndarray, f: np.ndarray) -> None:
-        L, s = self.leaders, self.leader_costs
-        for x, fx in zip(X, f, strict=True):
-            if self.variant == "reference":
-                if fx < s[0]:
-                    s[0], L[0] = fx, x
-                if s[0] < fx < s[1]:
-                    s[1], L[1] = fx, x
-                if s[0] < fx and s[1] < fx < s[2]:
-                    s[2], L[2] = fx, x
-            elif fx < s[0]:
-                s[2], L[2] = s[1], L[1]
-                s[1], L[1] = s[0], L[0]
-                s[0], L[0] = fx, x
-            elif fx < s[1]:
-                s[2], L[2] = s[1], L[1]
-                s[1], L[1] = fx, x
-            elif fx < s[2]:
-                s[2], L[2] = fx, x
+        return self.positions[:max_points]  # ``ask`` clips them to the bounds
 
     def _tell(self, X: np.ndarray, f: np.ndarray) -> None:
-        self._update_leaders(X, f)
+        n = X.shape[0]
+        _update_leaders(X, f, self.leaders, self.leader_costs, self.variant == "demoting")
+        # the reference clips at evaluation time and moves from the clipped positions
+        self.positions[:n] = X
+        if n < self.pop_size:
+            np.clip(self.positions, self.lower, self.upper, out=self.positions)
         a = 2.0 - self.nit * (2.0 / self.iterations)
         r = self.rng.random((self.pop_size, self.dim, 6))
-        A = 2.0 * a * r[:, :, 0::2] - a  # (pop, dim, leader)
-        C = 2.0 * r[:, :, 1::2]
-        P = self.positions[:, :, None]
-        L = self.leaders.T[None, :, :]  # (1, dim, leader)
-        moved = L - A * np.abs(C * L - P)
-        self.positions = (moved[:, :, 0] + moved[:, :, 1] + moved[:, :, 2]) / 3.0
+        _move_pack(self.positions, self.leaders, r, a)
+
+
+# The pack's update is a few dozen operations on a (20, 6) array; as numpy calls their
+# overhead would dominate the optimizer's cost, so the two steps are compiled.
+@nb.njit(cache=True)
+def _update_leaders(X, f, L, s, demoting):  # pragma: no cover - compiled
+    """Scan the evaluated pack in order and update the leaders (costs s, positions L)."""
+    for i in range(f.shape[0]):
+        fx = f[i]
+        if not fx < s[2]:
+            continue  # leader costs stay ordered, so this wolf changes nothing
+        if demoting:
+            if fx < s[0]:
+                s[2] = s[1]
+                L[2, :] = L[1, :]
+                s[1] = s[0]
+                L[1, :] = L[0, :]
+                s[0] = fx
+                L[0, :] = X[i, :]
+            elif fx < s[1]:
+                s[2] = s[1]
+                L[2, :] = L[1, :]
+                s[1] = fx
+                L[1, :] = X[i, :]
+            else:
+                s[2] = fx
+                L[2, :] = X[i, :]
+        else:  # Mirjalili's GWO.m: three independent tests, no demotion
+            if fx < s[0]:
+                s[0] = fx
+                L[0, :] = X[i, :]
+            if s[0] < fx < s[1]:
+                s[1] = fx
+                L[1, :] = X[i, :]
+            if s[0] < fx and s[1] < fx < s[2]:
+                s[2] = fx
+                L[2, :] = X[i, :]
+
+
+@nb.njit(cache=True)
+def _move_pack(P, L, r, a):  # pragma: no cover - compiled
+    """Eqs. (10)-(18) for every wolf and dimension; r[i, j] = r1, r2 for alpha, beta, delta."""
+    for i in range(P.shape[0]):
+        for j in range(P.shape[1]):
+            x = P[i, j]
+            total = 0.0
+            for k in range(3):
+                A = 2.0 * a * r[i, j, 2 * k] - a
+                C = 2.0 * r[i, j, 2 * k + 1]
+                total = total + (L[k, j] - A * abs(C * L[k, j] - x))
+            P[i, j] = total / 3.0
