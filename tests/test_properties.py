@@ -1,7 +1,7 @@
 """Property-based checks (hypothesis) of invariants that must hold for any valid input."""
 
 import numpy as np
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 import twintune as tt
@@ -50,6 +50,7 @@ def boxes(draw):
     shift=st.floats(-3.0, 3.0),
 )
 def test_every_point_stays_in_the_box_and_the_budget_holds(bounds, method, seed, budget, shift):
+    assume(not (method == "cmaes" and bounds.shape[0] == 1))  # an error, tested elsewhere
     center = bounds.mean(axis=1) + shift * (bounds[:, 1] - bounds[:, 0])  # often outside
 
     def f(X):

@@ -132,7 +132,9 @@ class TuningProblem:
             )
         if np.any(lower < 0):
             i = int(np.flatnonzero(lower < 0)[0])
-            raise ValueError(f"the lower bound of {GAIN_NAMES[i]} must be >= 0, got {lower[i]!r}")
+            raise ValueError(
+                f"the lower bound of {GAIN_NAMES[i]} must be >= 0, got {float(lower[i])!r}"
+            )
         self.bounds = np.column_stack([lower, upper])
         if isinstance(self.reference_gains, str):
             self.reference_gains = Gains.parse(self.reference_gains)

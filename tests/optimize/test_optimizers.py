@@ -196,6 +196,11 @@ def test_invalid_arguments(kwargs, message):
         minimize(sphere, bounds, method, vectorized=True, **args)
 
 
+def test_cmaes_in_one_dimension_is_a_clear_error():
+    with pytest.raises(ValueError, match="cmaes needs at least 2 dimensions"):
+        minimize(sphere, [[-1.0, 1.0]], "cmaes", seed=0, budget=50, vectorized=True)
+
+
 def test_ask_tell_protocol():
     opt = make_optimizer("gwo", [[-1.0, 1.0]] * 2, seed=0, budget=40)
     with pytest.raises(RuntimeError, match="ask\\(\\) first"):

@@ -57,7 +57,9 @@ def as_bounds(bounds: Any) -> tuple[np.ndarray, np.ndarray]:
     bad = np.flatnonzero(~(lower < upper))
     if bad.size:
         i = int(bad[0])
-        raise ValueError(f"bounds[{i}] must have low < high, got [{lower[i]!r}, {upper[i]!r}]")
+        raise ValueError(
+            f"bounds[{i}] must have low < high, got [{float(lower[i])!r}, {float(upper[i])!r}]"
+        )
     return lower, upper
 
 

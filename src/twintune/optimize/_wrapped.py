@@ -335,6 +335,11 @@ class CMAES(Optimizer):
             budget=budget,
             nan_policy=nan_policy,
         )
+        if self.dim < 2:
+            raise ValueError(
+                "cmaes needs at least 2 dimensions (pycma does not search a line); "
+                "use 'nelder-mead' or 'de' for one parameter"
+            )
         import cma
 
         m0 = np.full(self.dim, 0.5) if x0 is None else self._to_unit(np.asarray(x0, float))

@@ -83,7 +83,7 @@ def as_gain_matrix(K: Any) -> np.ndarray:
     if np.any(arr < 0):
         row, col = map(int, np.argwhere(arr < 0)[0])
         raise ValueError(
-            f"{GAIN_NAMES[col]} must be >= 0, got {arr[row, col]!r} (gain vector {row})"
+            f"{GAIN_NAMES[col]} must be >= 0, got {float(arr[row, col])!r} (gain vector {row})"
         )
     return np.ascontiguousarray(arr)
 
