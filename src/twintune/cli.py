@@ -8,8 +8,10 @@ user is a bug.
 from __future__ import annotations
 
 import json
+import os
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 import click
@@ -210,7 +212,7 @@ def _progress_bar(label: str):
 @cli.command()
 @click.option(
     "--method",
-    type=click.Choice(list(METHODS)),
+    type=click.Choice([*METHODS, "finetune"]),
     default="gwo",
     show_default=True,
     help="The optimizer.",
@@ -322,10 +324,11 @@ def tune(
         ex_opts["address"] = scheduler
     if workers and executor in ("processes", "dask", "ray"):
         ex_opts["workers"] = workers
-    try:  # check the method's settings before anything runs
-        check_options(method, options).plan(pop_size, iterations, budget)
-    except ValueError as exc:
-        raise UserError(str(exc)) from None
+    if method != "finetune":
+        try:  # check the method's settings before anything runs
+            check_options(method, options).plan(pop_size, iterations, budget)
+        except ValueError as exc:
+            raise UserError(str(exc)) from None
     problem = TuningProblem(
         Twin(cfg),
         ref,
@@ -396,6 +399,73 @@ def _print_tuning(run) -> None:
         _out.print("best point on a bound: " + "; ".join(run.touching_bounds))
 
 
+def _sheet_table(gains, T_s2: float, title: str | None = None) -> Table:
+    from .units import parameter_sheet
+
+    table = Table(title=title)
+    for col in ("parameter", "SI", "unit", "CNC", "CNC unit"):
+        table.add_column(col, justify="right" if col in ("SI", "CNC") else "left")
+    for name, si, si_unit, cnc, cnc_unit in parameter_sheet(gains, T_s2):
+        table.add_row(name, f"{si:.6g}", si_unit, f"{cnc:.6g}", cnc_unit)
+    return table
+
+
+@cli.command()
+@click.option("--config", "config_path", type=click.Path(dir_okay=False), default=None)
+@click.option(
+    "--seed",
+    type=click.IntRange(min=0),
+    default=0,
+    show_default=True,
+    help="Seed of the measurement noise in the procedure's test runs.",
+)
+@click.option(
+    "--out",
+    "out_dir",
+    type=click.Path(file_okay=False),
+    default=None,
+    help="Write finetune.json and the Bode plot bode.png into this folder.",
+)
+@click.option("--json", "as_json", is_flag=True, help="Print the result as JSON.")
+def finetune(config_path: str | None, seed: int, out_dir: str | None, as_json: bool) -> None:
+    """Tune the axis with the industrial Fine Tune procedure, treating the twin as a machine."""
+    from .finetune import fine_tune
+
+    cfg = _load_config(config_path)
+    with Console(stderr=True).status("Fine Tune: Bode test, PI design, step and reversal tests"):
+        res = fine_tune(Twin(cfg), seed=seed)
+    data = res.to_dict()
+    if out_dir:
+        from .report import plot_bode
+
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "finetune.json").write_text(json.dumps(data, indent=2), encoding="utf-8")
+        plot_bode(res, out / "bode.png", K_t=cfg.axis.K_t, T_s2=cfg.control.T_s2)
+    if as_json:
+        click.echo(json.dumps(data, indent=2))
+        return
+    for step in res.steps:
+        _out.print(
+            f"[bold]{step.name}[/]  ({step.experiments} experiment"
+            f"{'s' if step.experiments != 1 else ''})"
+        )
+        for key, value in {**step.measured, **step.decided}.items():
+            shown = f"{value:.4g}" if isinstance(value, float) else str(value)
+            _out.print(f"    {key}: {shown}")
+    _out.print(_sheet_table(res.gains, cfg.control.T_s2, "Fine Tune gains"))
+    v, p = res.velocity, res.position
+    _out.print(
+        f"velocity loop: phase margin {v.phase_margin:.1f} deg, gain margin "
+        f"{v.gain_margin_db:.1f} dB, crossover {v.measured_crossover_hz:.1f} Hz, "
+        f"bandwidth {v.bandwidth_hz:.1f} Hz; position loop: phase margin "
+        f"{p.phase_margin:.1f} deg"
+    )
+    _out.print(f"{res.experiments} experiments on the axis, {res.wall_time:.1f} s")
+    if out_dir:
+        _out.print(f"finetune.json and bode.png written to {out_dir}")
+
+
 @cli.group()
 def config() -> None:
     """Inspect the twin's configuration."""
@@ -430,6 +500,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ConfigError, ValueError, OSError) as exc:
         _fail(str(exc))
         return 2
+    except Exception as exc:  # a bug: one line for the user, the traceback on request
+        if os.environ.get("TWINTUNE_DEBUG"):
+            raise
+        _fail(
+            f"internal error ({type(exc).__name__}: {exc}); this is a bug in twintune, "
+            "please report it (set TWINTUNE_DEBUG=1 to see the traceback)"
+        )
+        return 1
     return 0
 
 

@@ -116,6 +116,8 @@ def tune(
     run after the batch in flight and returns what was found so far (``interrupted=True``).
     """
     options = dict(options or {})
+    if method == "finetune":
+        return _fine_tune_run(problem, seed=seed, options=options, progress=progress)
     if method == "nelder-mead" and "x0" not in options:
         options["x0"] = problem.reference_gains.to_array()  # the technician's start point
     own = not isinstance(executor, Executor)
@@ -187,6 +189,63 @@ def tune(
             "python": platform.python_version(),
         },
         interrupted=result.status == "interrupted",
+    )
+
+
+def _fine_tune_run(
+    problem: TuningProblem,
+    *,
+    seed: int | None,
+    options: dict[str, Any],
+    progress: Callable[[Progress], None] | None,
+) -> TuningRun:
+    """Fine Tune through the same interface: its experiments count as its evaluations."""
+    import dataclasses
+
+    from ..finetune import FineTuneSettings, TwinMachine, fine_tune
+    from ..optimize import History
+
+    allowed = [f.name for f in dataclasses.fields(FineTuneSettings)]
+    unknown = [k for k in options if k not in allowed]
+    if unknown:
+        raise ValueError(
+            f"finetune has no option {unknown[0]!r}; allowed options: {', '.join(allowed)}"
+        )
+    settings = FineTuneSettings(**options)
+    s = 0 if seed is None else seed
+    ft = fine_tune(TwinMachine(problem.twin, seed=s), settings, seed=s)
+    x = ft.gains.to_array()
+    best = problem.evaluate(x[None])
+    cost = float(best.costs[0])
+    result = OptimizeResult(
+        x=x,
+        fun=cost,
+        nfev=ft.experiments,
+        nit=len(ft.steps),
+        success=True,
+        message=f"fine tune finished: {ft.experiments} experiments",
+        history=History(best=[cost], nfev=[ft.experiments]),
+        method="finetune",
+        seed=seed,
+        wall_time=ft.wall_time,
+        stop_reasons=["procedure finished"],
+    )
+    e = float(best.metrics.max_error[0])
+    if progress is not None:
+        progress(Progress("finetune", seed, ft.experiments, ft.experiments, cost, e, ft.wall_time))
+    return TuningRun(
+        method="finetune",
+        seed=seed,
+        gains=ft.gains,
+        cost=cost,
+        metrics=best.metrics[0],
+        reference_gains=problem.reference_gains,
+        reference_metrics=problem.reference_metrics,
+        result=result,
+        touching_bounds=problem.touching_bounds(x),
+        best_max_error_history=[e],
+        executor="local",
+        settings={"procedure": ft.to_dict(), "options": options},
     )
 
 

@@ -75,7 +75,8 @@ T_WL = 3  # load speed (rad/s)
 T_WCMD = 4  # velocity command (rad/s)
 T_ICMD = 5  # current command of the first velocity sample of the period (A)
 T_I = 6  # actual current at the sample instant (A)
-T_SIZE = 7
+T_XM = 7  # table position from the motor encoder, r_t * quantized theta_M (m)
+T_SIZE = 8
 
 _jit = nb.njit(cache=True, fastmath=False, error_model="numpy")
 
@@ -250,6 +251,7 @@ def cascade(p, g, x_ref, v_ref, noise, metrics, record, traces):
             traces[T_WL, k] = wL
             traces[T_WCMD, k] = w_cmd
             traces[T_I, k] = i_act
+            traces[T_XM, k] = rt * _quantize(thM, qth, inv_qth)
 
         for j in range(rate):
             th_meas = _quantize(thM, qth, inv_qth)

@@ -25,7 +25,8 @@ class Traces:
     ``t`` (s), ``x_ref``/``x`` reference and true table position (m), ``v_ref`` (m/s),
     ``error`` the measured following error e_x (m), ``w_M``/``w_L`` motor and load speed and
     ``w_cmd`` the velocity command (rad/s, motor side), ``i_cmd``/``i`` commanded and actual
-    current (A). After an abort the arrays stop at the last completed sample.
+    current (A), ``x_motor`` the table position the motor encoder reads (r_t theta_M,
+    quantized; m). After an abort the arrays stop at the last completed sample.
     """
 
     t: np.ndarray
@@ -38,6 +39,7 @@ class Traces:
     w_cmd: np.ndarray
     i_cmd: np.ndarray
     i: np.ndarray
+    x_motor: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -224,6 +226,7 @@ class Twin:
             w_cmd=traces[k.T_WCMD, :done],
             i_cmd=traces[k.T_ICMD, :done],
             i=traces[k.T_I, :done],
+            x_motor=traces[k.T_XM, :done],
         )
         return SimulationResult(Gains.from_array(G[0]), metrics, tr, reference.name)
 
