@@ -18,9 +18,25 @@ def test_default_bounds_contain_both_paper_vectors():
         assert np.all(k[:3] < DEFAULT_BOUNDS[:3, 1] * 0.8)
 
 
-def test_reference_gains_cost_one(problem):
+def test_reference_gains_cost_one(short_ref):
+    bare = Objective(min_phase_margin=0.0, min_gain_margin_db=0.0)  # the paper's objective
+    problem = TuningProblem(tt.Twin(), short_ref, objective=bare)
     e = problem.evaluate(tt.Gains.preset("paper-ft").to_array())
     assert e.costs[0] == 1.0 and e.feasible[0]
+
+
+def test_robustness_constraint(problem):
+    """paper-ft's position loop has 5.3 dB of gain margin on the twin: short of 6 dB."""
+    e = problem.evaluate(tt.Gains.preset("paper-ft").to_array())
+    gm = e.margins["position_gm_db"][0]
+    assert gm == pytest.approx(5.3, abs=0.1)
+    assert e.costs[0] == pytest.approx(1.0 + 10.0 * (6.0 - gm) / 6.0, rel=1e-9)
+    assert not e.feasible[0]
+    e = problem.evaluate(tt.Gains.preset("paper-gwo").to_array())
+    assert e.margins["position_pm"][0] > 30 and e.margins["position_gm_db"][0] > 6
+    # a position loop at the edge of stability is penalised hard
+    edge = problem.evaluate([135.3, 0.999, 0.0262, 17.97, 0.00104, 0.227])
+    assert edge.margins["position_gm_db"][0] < 0.5 and edge.costs[0] > 10
 
 
 def test_penalty_and_abort_cost():
@@ -37,7 +53,7 @@ def test_penalty_and_abort_cost():
     assert e.costs[1] == pytest.approx(expected, rel=1e-12)
     assert e.metrics.aborted[2] and np.isfinite(e.costs[2])
     ref = problem.reference_metrics
-    worst_completed = 5e-3 / ref.max_error + 2 * 10.0 * 10.0
+    worst_completed = 5e-3 / ref.max_error + 6 * 10.0 * 10.0
     assert e.costs[2] > worst_completed
 
 

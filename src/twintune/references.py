@@ -36,6 +36,7 @@ __all__ = [
     "reversal_test",
     "hold",
     "from_csv",
+    "read_csv_columns",
     "by_name",
     "NAMES",
     "M_PER_MIN",
@@ -348,22 +349,27 @@ def hold(duration: float = 1.0, position: float = 0.0, *, T_s1: float = DEFAULT_
     return Reference("hold", np.full(n, float(position)), np.zeros(n), T_s1)
 
 
-def from_csv(path: str | Path, *, T_s1: float = DEFAULT_T_S1) -> Reference:
-    """Read time (s), position (m)[, velocity (m/s)] from a CSV file and resample to T_s1.
+def read_csv_columns(
+    path: str | Path,
+    aliases: dict[str, tuple[str, ...]],
+    required: tuple[str, ...],
+    *,
+    what: str = "CSV",
+) -> dict[str, np.ndarray]:
+    """Numeric columns of a CSV file, by name, with errors that name the file, row and column.
 
-    A header row is optional; with one, the columns are found by name (``time``/``t``,
-    ``position``/``x``, ``velocity``/``v``), without one they are taken in that order.
-    Without a velocity column the velocity is the central difference of the resampled
-    position. Errors name the file, the row or column, and what is wrong.
+    A header row is optional: with one, each column of ``aliases`` is found by any of its
+    names (case-insensitive); without one, the columns are taken in the order of ``aliases``.
+    The first column must be time, strictly increasing. Returns the columns found.
     """
     path = Path(path)
     try:
         with path.open(newline="", encoding="utf-8") as fh:
             rows = [r for r in csv.reader(fh) if r and any(c.strip() for c in r)]
     except FileNotFoundError:
-        raise ReferenceError(f"reference file {str(path)!r} does not exist") from None
+        raise ReferenceError(f"{what} file {str(path)!r} does not exist") from None
     except (OSError, UnicodeDecodeError) as exc:
-        raise ReferenceError(f"cannot read reference file {str(path)!r}: {exc}") from None
+        raise ReferenceError(f"cannot read {what} file {str(path)!r}: {exc}") from None
     if not rows:
         raise ReferenceError(f"{path}: the file is empty")
 
@@ -378,29 +384,22 @@ def from_csv(path: str | Path, *, T_s1: float = DEFAULT_T_S1) -> Reference:
     if not all(is_number(c) for c in rows[0]):
         header = [c.strip().lower() for c in rows[0]]
         rows = rows[1:]
-    aliases = {
-        "time": ("time", "t", "time_s", "t_s"),
-        "position": ("position", "x", "pos", "position_m", "x_m"),
-        "velocity": ("velocity", "v", "vel", "velocity_m_s"),
-    }
     cols: dict[str, int] = {}
     if header is None:
         width = len(rows[0]) if rows else 0
-        cols = {"time": 0, "position": 1}
-        if width >= 3:
-            cols["velocity"] = 2
+        cols = {key: i for i, key in enumerate(aliases) if i < width}
     else:
         for key, names in aliases.items():
             for i, h in enumerate(header):
                 if h in names:
                     cols[key] = i
                     break
-        for key in ("time", "position"):
-            if key not in cols:
-                raise ReferenceError(
-                    f"{path}: missing column {key!r}; the header has {header}, "
-                    f"expected one of {list(aliases[key])}"
-                )
+    for key in required:
+        if key not in cols:
+            found = f"the header has {header}" if header else f"it has {len(cols)} columns"
+            raise ReferenceError(
+                f"{path}: missing column {key!r}; {found}, expected one of {list(aliases[key])}"
+            )
     need = max(cols.values()) + 1
     if len(rows) < 2:
         raise ReferenceError(f"{path}: needs at least 2 data rows, got {len(rows)}")
@@ -423,12 +422,29 @@ def from_csv(path: str | Path, *, T_s1: float = DEFAULT_T_S1) -> Reference:
         raise ReferenceError(
             f"{path}: row {r + 1 + (header is not None)} has a NaN or infinite value"
         )
-    t = data[:, keys.index("time")]
-    x = data[:, keys.index("position")]
-    dt = np.diff(t)
+    out = {key: data[:, c] for c, key in enumerate(keys)}
+    dt = np.diff(out[keys[0]])
     if np.any(dt <= 0):
         r = int(np.flatnonzero(dt <= 0)[0]) + 2 + (header is not None)
         raise ReferenceError(f"{path}: time must increase strictly; it does not at row {r}")
+    return out
+
+
+def from_csv(path: str | Path, *, T_s1: float = DEFAULT_T_S1) -> Reference:
+    """Read time (s), position (m)[, velocity (m/s)] from a CSV file and resample to T_s1.
+
+    A header row is optional; with one, the columns are found by name (``time``/``t``,
+    ``position``/``x``, ``velocity``/``v``), without one they are taken in that order.
+    Without a velocity column the velocity is the central difference of the resampled
+    position. Errors name the file, the row or column, and what is wrong.
+    """
+    aliases = {
+        "time": ("time", "t", "time_s", "t_s"),
+        "position": ("position", "x", "pos", "position_m", "x_m"),
+        "velocity": ("velocity", "v", "vel", "velocity_m_s"),
+    }
+    cols = read_csv_columns(path, aliases, ("time", "position"), what="reference")
+    t, x = cols["time"], cols["position"]
     n = int(math.floor((t[-1] - t[0]) / T_s1 + 1e-9)) + 1
     if n < 2:
         raise ReferenceError(
@@ -436,11 +452,8 @@ def from_csv(path: str | Path, *, T_s1: float = DEFAULT_T_S1) -> Reference:
         )
     tk = t[0] + np.arange(n) * T_s1
     xk = np.interp(tk, t, x)
-    if "velocity" in cols:
-        vk = np.interp(tk, t, data[:, keys.index("velocity")])
-    else:
-        vk = np.gradient(xk, T_s1)
-    return Reference(f"csv:{path.name}", xk, vk, T_s1)
+    vk = np.interp(tk, t, cols["velocity"]) if "velocity" in cols else np.gradient(xk, T_s1)
+    return Reference(f"csv:{Path(path).name}", xk, vk, T_s1)
 
 
 NAMES: dict[str, Callable[..., Reference]] = {

@@ -12,13 +12,22 @@ default ``paper-ft``) by more than a margin. With ratios to the reference's valu
 
 the cost of a run that completes is
 
-    J = r_E + w * (min(v_max, max(0, r_T - 1 - m_T)) + min(v_max, max(0, r_U - 1 - m_U)))
+    J = r_E + w * (c(r_T - 1 - m_T) + c(r_U - 1 - m_U) + sum over the two loops of
+                   c((PM_min - PM) / PM_min) + c((GM_min - GM) / GM_min))
 
-(w = ``penalty_weight``, v_max = ``violation_cap``, m_T, m_U the margins). A feasible run
-costs r_E, so J = 1 is "as good as the reference". A run that aborts (following-error limit
-or divergence) costs
+with c(v) = min(v_max, max(0, v)) (w = ``penalty_weight``, v_max = ``violation_cap``, m_T, m_U
+the margins). The last terms hold every candidate to a minimum robustness: the phase margin
+PM and gain margin GM of the velocity loop and of the position loop, computed on the twin's
+linearisation (``twintune.twin.loop_responses``), must reach ``min_phase_margin`` and
+``min_gain_margin_db`` (30 deg and 6 dB by default, the textbook minimum; 0 switches them off
+and gives the paper's bare objective). Without them the optimizers drive the position loop to
+the edge of stability, where the tuning fails on a machine that differs a little from the
+twin.
 
-    J_abort = e_max / maxE_ref + 2 w v_max + 1 + (1 - completed fraction)
+A feasible run costs r_E, so J = 1 is "as good as the reference". A run that aborts
+(following-error limit or divergence) costs
+
+    J_abort = e_max / maxE_ref + 6 w v_max + 1 + (1 - completed fraction)
 
 which is larger than any run that completes can cost (a completed run has maxE <= e_max),
 finite, and smaller the longer the run survived.
@@ -35,6 +44,7 @@ from . import _validate as val
 from .metrics import BatchMetrics, Metrics
 from .references import Reference
 from .twin import GAIN_NAMES, GAIN_UNITS, Gains, Twin, as_gain_matrix
+from .twin._linear import loop_responses, margins
 
 __all__ = ["Objective", "TuningProblem", "TuningEvaluation", "DEFAULT_BOUNDS", "bounds_table"]
 
@@ -75,18 +85,26 @@ class Objective:
     violation_cap : float
         v_max: the largest relative violation that counts, which keeps every penalised cost
         below the abort cost.
+    min_phase_margin : float
+        Least phase margin of the velocity and of the position loop (degrees; 0 = no limit).
+    min_gain_margin_db : float
+        Least gain margin of both loops (dB; 0 = no limit).
     """
 
     itae_margin: float = 0.05
     iau_margin: float = 0.05
     penalty_weight: float = 10.0
     violation_cap: float = 10.0
+    min_phase_margin: float = 30.0
+    min_gain_margin_db: float = 6.0
 
     def __post_init__(self) -> None:
         val.real("itae_margin", self.itae_margin, low=0.0)
         val.real("iau_margin", self.iau_margin, low=0.0)
         val.real("penalty_weight", self.penalty_weight, low=0.0)
         val.real("violation_cap", self.violation_cap, low=0.0, low_open=True)
+        val.real("min_phase_margin", self.min_phase_margin, low=0.0, high=90.0)
+        val.real("min_gain_margin_db", self.min_gain_margin_db, low=0.0, high=40.0)
 
 
 @dataclass(frozen=True)
@@ -97,6 +115,7 @@ class TuningEvaluation:
     metrics: BatchMetrics
     ratios: dict[str, np.ndarray]
     feasible: np.ndarray
+    margins: dict[str, np.ndarray]
 
 
 @dataclass(eq=False)
@@ -158,24 +177,46 @@ class TuningProblem:
         r_e = m.max_error / ref.max_error
         r_t = m.itae / ref.itae
         r_u = m.iau / ref.iau
-        v_t = np.minimum(obj.violation_cap, np.maximum(0.0, r_t - 1.0 - obj.itae_margin))
-        v_u = np.minimum(obj.violation_cap, np.maximum(0.0, r_u - 1.0 - obj.iau_margin))
-        costs = r_e + obj.penalty_weight * (v_t + v_u)
+        cap = obj.violation_cap
+
+        def c(v: np.ndarray) -> np.ndarray:
+            return np.minimum(cap, np.maximum(0.0, v))
+
+        v_t = c(r_t - 1.0 - obj.itae_margin)
+        v_u = c(r_u - 1.0 - obj.iau_margin)
+        marg = self.loop_margins(G)
+        v_m = np.zeros(G.shape[0])
+        if obj.min_phase_margin > 0:
+            for pm in (marg["velocity_pm"], marg["position_pm"]):
+                v_m += c((obj.min_phase_margin - pm) / obj.min_phase_margin)
+        if obj.min_gain_margin_db > 0:
+            for gm in (marg["velocity_gm_db"], marg["position_gm_db"]):
+                v_m += c((obj.min_gain_margin_db - gm) / obj.min_gain_margin_db)
+        costs = r_e + obj.penalty_weight * (v_t + v_u + v_m)
         completed = m.duration / self.reference.duration
         abort_cost = (
             self.twin.config.control.e_max / ref.max_error
-            + 2 * obj.penalty_weight * obj.violation_cap
+            + 6 * obj.penalty_weight * cap
             + 1.0
             + (1.0 - completed)
         )
         costs = np.where(m.aborted, abort_cost, costs)
-        feasible = ~m.aborted & (v_t == 0) & (v_u == 0)
+        feasible = ~m.aborted & (v_t == 0) & (v_u == 0) & (v_m == 0)
         return TuningEvaluation(
             costs=costs,
             metrics=m,
             ratios={"max_error": r_e, "itae": r_t, "iau": r_u},
             feasible=feasible,
+            margins=marg,
         )
+
+    def loop_margins(self, X: Any) -> dict[str, np.ndarray]:
+        """Phase (deg) and gain (dB) margins of the velocity and position loops of each row
+        of X, on the twin's linearisation."""
+        Lv, Lp = loop_responses(self.twin.config, as_gain_matrix(X))
+        pv, gv = margins(Lv)
+        pp, gp = margins(Lp)
+        return {"velocity_pm": pv, "velocity_gm_db": gv, "position_pm": pp, "position_gm_db": gp}
 
     def __call__(self, X: Any) -> np.ndarray:
         return self.evaluate(X).costs

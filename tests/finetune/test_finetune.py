@@ -12,7 +12,6 @@ from twintune.cli import main
 from twintune.finetune import FineTuneSettings, TwinMachine, fine_tune
 from twintune.finetune._machine import MachineData
 from twintune.finetune._position import step_reference
-from twintune.finetune._velocity import pi_response
 from twintune.study import tune
 from twintune.tuning import TuningProblem
 
@@ -31,22 +30,6 @@ def results():
     }
 
 
-def true_velocity_loop(
-    axis: tt.AxisParameters, Kp: float, Ki: float, T_s2: float, f: np.ndarray
-) -> np.ndarray:
-    """The open velocity loop from the twin's true parameters: eq. (3), the current lag and
-    one velocity sample of delay (zero-order hold and backward-difference speed)."""
-    s = 2j * np.pi * f
-    w1, w2 = axis.omega_01, axis.omega_02
-    plant = (
-        axis.K_t
-        / (axis.J_M * s)
-        * (s**2 + 2 * axis.D_1 * w1 * s + w1**2)
-        / (s**2 + 2 * axis.D_2 * w2 * s + w2**2)
-    )
-    return pi_response(Kp, Ki, f, T_s2) * plant / (1 + s * axis.tau_i) * np.exp(-s * T_s2)
-
-
 @pytest.mark.parametrize("case", ["default", "half J_L", "double J_L", "double backlash"])
 def test_velocity_phase_margin_on_the_true_plant(results, case):
     axis = {
@@ -56,10 +39,10 @@ def test_velocity_phase_margin_on_the_true_plant(results, case):
         "double backlash": _twin(b_lin=24.4e-6),
     }[case].config.axis
     g = results[case].gains
+    # the twin's true linear loop (eq. 3, current lag, sampling delay), not FT's measurement
     f = np.logspace(0, np.log10(7999), 4000)
-    gm, pm, _, _, _, _ = control.stability_margins(
-        control.frd(true_velocity_loop(axis, g.Kp_vel, g.Ki_vel, 62.5e-6, f), 2 * np.pi * f)
-    )
+    Lv, _ = tt.twin.loop_responses(tt.TwinConfig().replace(axis=axis), g.to_array(), f)
+    gm, pm, _, _, _, _ = control.stability_margins(control.frd(Lv[0], 2 * np.pi * f))
     assert pm >= 45.0
     assert 20 * math.log10(gm) >= 6.0
     assert results[case].velocity.phase_margin >= 45.0  # and what FT measured agrees

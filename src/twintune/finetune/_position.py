@@ -20,10 +20,11 @@ import numpy as np
 
 from ..references import Reference
 from ..twin import Gains
+from ..twin._linear import pi_response
 from ..units import kp_pos_from_cnc, kp_pos_to_cnc
 from ._frf import FrequencyResponse, coherent_band
 from ._machine import Machine
-from ._velocity import loop_margins, pi_response
+from ._velocity import loop_margins
 
 __all__ = ["PositionDesign", "design_position_gain", "step_reference", "step_overshoot"]
 

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
+from ..twin._linear import pi_response
 from ._frf import FrequencyResponse, Identification, coherent_band
 
 __all__ = ["VelocityDesign", "design_velocity_pi", "pi_response", "loop_margins"]
@@ -41,12 +42,6 @@ class VelocityDesign:
     measured_crossover_hz: float
     bandwidth_hz: float  # -3 dB of the closed velocity loop, measured
     reductions: int  # times Kp was lowered to meet the margins
-
-
-def pi_response(Kp: float, Ki: float, f: np.ndarray, T_s2: float) -> np.ndarray:
-    """The drive's discrete PI, C(z) = Kp + Ki / (1 - z^-1), at z = exp(j 2 pi f T_s2)."""
-    z = np.exp(2j * np.pi * f * T_s2)
-    return Kp + Ki / (1.0 - 1.0 / z)
 
 
 def loop_margins(L: np.ndarray, f: np.ndarray) -> tuple[float, float, float]:

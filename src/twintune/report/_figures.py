@@ -62,7 +62,7 @@ def plot_bode(result, path: str | Path, *, K_t: float, T_s2: float) -> Path:
     import numpy as np
 
     from ..finetune._frf import coherent_band
-    from ..finetune._velocity import pi_response
+    from ..twin._linear import pi_response
 
     path = Path(path)
     frf, ident, vel = result.frf, result.identification, result.velocity

@@ -203,7 +203,6 @@ def _fine_tune_run(
     import dataclasses
 
     from ..finetune import FineTuneSettings, TwinMachine, fine_tune
-    from ..optimize import History
 
     allowed = [f.name for f in dataclasses.fields(FineTuneSettings)]
     unknown = [k for k in options if k not in allowed]
@@ -214,6 +213,20 @@ def _fine_tune_run(
     settings = FineTuneSettings(**options)
     s = 0 if seed is None else seed
     ft = fine_tune(TwinMachine(problem.twin, seed=s), settings, seed=s)
+    return run_from_fine_tune(problem, ft, seed=seed, options=options, progress=progress)
+
+
+def run_from_fine_tune(
+    problem: TuningProblem,
+    ft: Any,
+    *,
+    seed: int | None,
+    options: dict[str, Any] | None = None,
+    progress: Callable[[Progress], None] | None = None,
+) -> TuningRun:
+    """A Fine Tune result as a ``TuningRun``: its experiments count as its evaluations."""
+    from ..optimize import History
+
     x = ft.gains.to_array()
     best = problem.evaluate(x[None])
     cost = float(best.costs[0])
@@ -245,7 +258,7 @@ def _fine_tune_run(
         touching_bounds=problem.touching_bounds(x),
         best_max_error_history=[e],
         executor="local",
-        settings={"procedure": ft.to_dict(), "options": options},
+        settings={"procedure": ft.to_dict(), "options": dict(options or {})},
     )
 
 

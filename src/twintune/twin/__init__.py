@@ -1,6 +1,7 @@
 """The digital twin of the feed-drive axis (realisation notes: docs/model.md)."""
 
 from ._config import CONFIG_PRESETS, ConfigError, TwinConfig
+from ._linear import loop_responses, margins, pi_response
 from ._parameters import (
     GAIN_NAMES,
     GAIN_PRESETS,
@@ -30,4 +31,7 @@ __all__ = [
     "TwinConfig",
     "VelocityLoopTraces",
     "as_gain_matrix",
+    "loop_responses",
+    "margins",
+    "pi_response",
 ]
