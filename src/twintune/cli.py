@@ -466,6 +466,351 @@ def finetune(config_path: str | None, seed: int, out_dir: str | None, as_json: b
         _out.print(f"finetune.json and bode.png written to {out_dir}")
 
 
+def _parse_measured(items: tuple[str, ...], methods: tuple[str, ...]) -> dict[str, Any]:
+    from .study import read_measured
+
+    out = {}
+    for item in items:
+        if "=" not in item:
+            raise UserError(f"--measured must be METHOD=FILE.csv, got {item!r}")
+        method, path = (s.strip() for s in item.split("=", 1))
+        if method not in methods:
+            raise UserError(f"--measured names {method!r}, which is not in --methods")
+        try:
+            out[method] = read_measured(path)
+        except ValueError as exc:
+            raise UserError(f"--measured: {exc}") from None
+    return out
+
+
+@cli.command()
+@click.option("--config", "config_path", type=click.Path(dir_okay=False), default=None)
+@click.option(
+    "--methods",
+    default="finetune,gwo",
+    show_default=True,
+    help="Comma-separated: finetune and any of gwo, pso, de, cmaes, random, nelder-mead.",
+)
+@click.option(
+    "--seeds",
+    type=click.IntRange(1, 1000),
+    default=1,
+    show_default=True,
+    help="Seeds 1..N for every method (N > 1: medians, spread and rank tests).",
+)
+@click.option(
+    "--budget",
+    type=click.IntRange(min=1),
+    default=2000,
+    show_default=True,
+    help="Twin evaluations per optimizer run (the paper's GWO: 20 x 100).",
+)
+@click.option("--reference", "reference_text", default="default", show_default=True)
+@click.option(
+    "--machine",
+    "machine_path",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="A TOML file whose [machine] table says how the machine differs from the "
+    "twin (see docs); default: 10 % more load inertia, 20 % more friction, "
+    "25 % more backlash, viscous friction, a 1.5x slower current loop.",
+)
+@click.option(
+    "--measured",
+    "measured_items",
+    multiple=True,
+    metavar="METHOD=FILE.csv",
+    help="A real CNC's recording of METHOD's gains (time, reference, position, "
+    "current); its indices join the report. Repeatable.",
+)
+@click.option(
+    "--executor",
+    type=click.Choice(["local", "processes", "dask", "ray"]),
+    default="local",
+    show_default=True,
+)
+@click.option("--itae-margin", type=click.FloatRange(min=0), default=0.05, show_default=True)
+@click.option("--iau-margin", type=click.FloatRange(min=0), default=0.05, show_default=True)
+@click.option(
+    "--min-phase-margin",
+    type=click.FloatRange(0, 90),
+    default=30.0,
+    show_default=True,
+    help="Least phase margin of both loops (deg; 0 = off).",
+)
+@click.option(
+    "--min-gain-margin",
+    type=click.FloatRange(0, 40),
+    default=6.0,
+    show_default=True,
+    help="Least gain margin of both loops (dB; 0 = off).",
+)
+@click.option(
+    "--out",
+    "out_dir",
+    type=click.Path(file_okay=False),
+    default="twintune-out",
+    show_default=True,
+    help="Folder for results.json, the figures and the report.",
+)
+def compare(
+    config_path: str | None,
+    methods: str,
+    seeds: int,
+    budget: int,
+    reference_text: str,
+    machine_path: str | None,
+    measured_items: tuple[str, ...],
+    executor: str,
+    itae_margin: float,
+    iau_margin: float,
+    min_phase_margin: float,
+    min_gain_margin: float,
+    out_dir: str,
+) -> None:
+    """Fine Tune against GWO (and peers) on the twin and on the machine, with the report."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from .report import render_report
+    from .study import MachineDeviation
+    from .study import compare as run_compare
+    from .tuning import Objective
+
+    cfg = _load_config(config_path)
+    ref = _parse_reference(reference_text, cfg.control.T_s1)
+    names = tuple(m.strip() for m in methods.split(",") if m.strip())
+    allowed = ["finetune", *METHODS]
+    bad = [m for m in names if m not in allowed]
+    if not names or bad:
+        raise UserError(
+            f"--methods: unknown method {bad[0] if bad else methods!r}; allowed: "
+            f"{', '.join(allowed)}"
+        )
+    try:
+        dev = MachineDeviation.from_toml(machine_path) if machine_path else MachineDeviation()
+    except ValueError as exc:
+        raise UserError(f"--machine: {exc}") from None
+    measured = _parse_measured(measured_items, names)
+    objective = Objective(
+        itae_margin=itae_margin,
+        iau_margin=iau_margin,
+        min_phase_margin=min_phase_margin,
+        min_gain_margin_db=min_gain_margin,
+    )
+    bar = Progress(
+        TextColumn("[bold]{task.description:<18}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("{task.fields[best]}"),
+        TimeElapsedColumn(),
+        console=Console(stderr=True),
+    )
+    tasks: dict[tuple[str, int], Any] = {}
+
+    def on_event(kind: str, method: str, seed: int, payload: Any) -> None:
+        key = (method, seed)
+        if kind == "start":
+            tasks[key] = bar.add_task(f"{method} seed {seed}", total=None, best="")
+        elif kind == "progress":
+            e = payload.best_max_error
+            bar.update(
+                tasks[key],
+                completed=payload.nfev,
+                total=payload.budget,
+                best=f"best maxE {e * 1e6:.2f} µm" if e == e else "",
+            )
+        elif kind == "done":
+            bar.update(
+                tasks[key],
+                completed=payload.result.nfev,
+                total=payload.result.nfev,
+                best=f"maxE {payload.metrics.max_error * 1e6:.2f} µm",
+            )
+
+    with bar:
+        comp = run_compare(
+            cfg,
+            methods=names,
+            seeds=seeds,
+            budget=budget,
+            reference=ref,
+            deviation=dev,
+            objective=objective,
+            executor=executor,
+            measured=measured,
+            on_event=on_event,
+        )
+    if not comp.runs:
+        raise click.exceptions.Exit(130)
+    comp.save(out_dir)
+    files = render_report(out_dir)
+    _print_comparison(comp.to_dict())
+    _out.print(
+        f"results, figures, summary.md and report.html written to {out_dir} "
+        f"({len(files) + 2} files)"
+    )
+    if comp.interrupted:
+        _out.print("[bold yellow]interrupted[/]: the report covers the runs that finished")
+        raise click.exceptions.Exit(130)
+
+
+def _print_comparison(data: dict[str, Any]) -> None:
+    table = Table(
+        title="twin / machine" + (", medians over seeds" if len(data["seeds"]) > 1 else "")
+    )
+    table.add_column("method")
+    for key in ("max_error", "itae", "iau"):
+        label, _, unit = DISPLAY[key]
+        table.add_column(f"{label} ({unit})", justify="right")
+    table.add_column("evals", justify="right")
+    table.add_column("time (s)", justify="right")
+    for m, e in data["summary"].items():
+        row = [m]
+        for key in ("max_error", "itae", "iau"):
+            _, scale, _ = DISPLAY[key]
+            row.append(
+                " / ".join(f"{e[p][key]['median'] * scale:.4g}" for p in ("twin", "machine"))
+            )
+        row += [f"{e['nfev_median']:.0f}", f"{e['wall_time_median_s']:.1f}"]
+        table.add_row(*row)
+    _out.print(table)
+    imp = data["improvement_over_finetune_percent"]
+    paper = data["paper"]
+    for m, e in imp.items():
+        t, mc = e["twin"], e["machine"]
+        line = (
+            f"{m} vs finetune: twin maxE {t['max_error']:+.1f} %, machine maxE "
+            f"{mc['max_error']:+.1f} %, ITAE {mc['itae']:+.1f} %, IAU {mc['iau']:+.1f} %"
+        )
+        if m == "gwo":
+            line += (
+                f"   (paper: {paper['twin']['max_error']:+.1f} %; machine "
+                f"{paper['machine']['max_error']:+.1f} %, {paper['machine']['itae']:+.1f} %,"
+                f" {paper['machine']['iau']:+.2f} %)"
+            )
+        _out.print(line)
+
+
+@cli.command()
+@click.argument("out_dir", type=click.Path(file_okay=False))
+def report(out_dir: str) -> None:
+    """Render the figures, summary.md and report.html again from OUT_DIR/results.json."""
+    from .report import render_report
+
+    files = render_report(out_dir)
+    _out.print(f"{len(files)} files written to {out_dir}: " + ", ".join(files))
+
+
+@cli.command()
+@click.option(
+    "--gains",
+    "results_path",
+    type=click.Path(dir_okay=False),
+    required=True,
+    help="results.json of `compare` or `tune`, or finetune.json.",
+)
+@click.option("--method", default=None, help="Which method's gains (for a compare file).")
+@click.option(
+    "--seed",
+    type=int,
+    default=None,
+    help="Which seed (default: the run with the median twin maxE).",
+)
+@click.option(
+    "--config",
+    "config_path",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="The configuration whose T_s2 converts Ki_vel to Tn.",
+)
+@click.option("--json", "as_json", is_flag=True)
+def export(
+    results_path: str, method: str | None, seed: int | None, config_path: str | None, as_json: bool
+) -> None:
+    """Print the tuned gains as the CNC's parameter sheet (CNC units)."""
+    from .units import parameter_sheet
+
+    cfg = _load_config(config_path)
+    gains, label = _gains_from_results(results_path, method, seed)
+    rows = parameter_sheet(gains, cfg.control.T_s2)
+    if as_json:
+        click.echo(
+            json.dumps(
+                {
+                    "source": label,
+                    "parameters": [
+                        {"name": n, "si": si, "si_unit": su, "cnc": c, "cnc_unit": cu}
+                        for n, si, su, c, cu in rows
+                    ],
+                },
+                indent=2,
+            )
+        )
+        return
+    _out.print(_sheet_table(gains, cfg.control.T_s2, f"CNC parameter sheet: {label}"))
+
+
+def _gains_from_results(path: str, method: str | None, seed: int | None) -> tuple[Gains, str]:
+    try:
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise UserError(f"--gains: file {path!r} does not exist") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise UserError(f"--gains: {path!r} is not a readable JSON file: {exc}") from None
+    if not isinstance(data, dict):
+        raise UserError(f"--gains: {path!r} holds no gains")
+    if "runs" in data:  # compare
+        methods = sorted({r["method"] for r in data["runs"]})
+        if method is None:
+            raise UserError(f"--method is needed for a compare file; one of {', '.join(methods)}")
+        runs = [r for r in data["runs"] if r["method"] == method]
+        if not runs:
+            raise UserError(f"--method {method!r} is not in {path}; one of {', '.join(methods)}")
+        if seed is not None:
+            chosen = [r for r in runs if r["seed"] == seed]
+            if not chosen:
+                seeds = ", ".join(str(r["seed"]) for r in runs)
+                raise UserError(f"--seed {seed} is not in {path} for {method}; one of {seeds}")
+            run = chosen[0]
+        else:
+            runs = sorted(runs, key=lambda r: r["twin"]["max_error"])
+            run = runs[(len(runs) - 1) // 2]
+        raw, label = run["gains"], f"{method} seed {run['seed']}"
+    elif "best_gains" in data:  # tune
+        raw, label = data["best_gains"], f"{data.get('method')} seed {data.get('seed')}"
+    elif "gains" in data:  # finetune
+        raw, label = data["gains"], "finetune"
+    else:
+        raise UserError(f"--gains: {path!r} is not a twintune results file")
+    try:
+        return Gains(**raw), label
+    except (TypeError, ValueError) as exc:
+        raise UserError(f"--gains: {path!r}: {exc}") from None
+
+
+@cli.command()
+@click.argument("csv_path", type=click.Path(dir_okay=False))
+@click.option("--json", "as_json", is_flag=True)
+def indices(csv_path: str, as_json: bool) -> None:
+    """The performance indices of a CNC recording (CSV: time, reference, position, current)."""
+    from .study import read_measured
+
+    try:
+        run = read_measured(csv_path)
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+    if as_json:
+        click.echo(
+            json.dumps(
+                {"file": run.name, "period_s": run.period, "metrics": run.metrics.to_dict()},
+                indent=2,
+            )
+        )
+        return
+    _out.print(f"{run.name}: {run.t.size} samples of {run.period * 1e6:g} us")
+    _out.print(_metrics_table({run.name: run.metrics}))
+
+
 @cli.group()
 def config() -> None:
     """Inspect the twin's configuration."""

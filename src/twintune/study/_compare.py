@@ -178,6 +178,8 @@ class Comparison:
                 "source": self.constraint_source,
                 "itae_margin": self.objective.itae_margin,
                 "iau_margin": self.objective.iau_margin,
+                "min_phase_margin_deg": self.objective.min_phase_margin,
+                "min_gain_margin_db": self.objective.min_gain_margin_db,
             },
             "machine_deviation": self.deviation.to_dict(),
             "config_toml": self.config.to_toml(),
