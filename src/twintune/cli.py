@@ -209,6 +209,58 @@ def _progress_bar(label: str):
     return bar, update
 
 
+_OBJECTIVE_OPTIONS = [
+    click.option(
+        "--itae-margin",
+        type=click.FloatRange(min=0),
+        default=0.05,
+        show_default=True,
+        help="How much worse than the reference gains ITAE may be (fraction).",
+    ),
+    click.option(
+        "--iau-margin",
+        type=click.FloatRange(min=0),
+        default=0.05,
+        show_default=True,
+        help="How much worse than the reference gains IAU may be (fraction).",
+    ),
+    click.option(
+        "--min-phase-margin",
+        type=click.FloatRange(0, 90),
+        default=30.0,
+        show_default=True,
+        help="Least phase margin of both loops (deg; 0 = off).",
+    ),
+    click.option(
+        "--min-gain-margin",
+        type=click.FloatRange(0, 40),
+        default=6.0,
+        show_default=True,
+        help="Least gain margin of both loops (dB; 0 = off).",
+    ),
+]
+
+
+def _objective_options(f):
+    """The objective's options, the same on every command that tunes."""
+    for option in reversed(_OBJECTIVE_OPTIONS):
+        f = option(f)
+    return f
+
+
+def _objective(
+    itae_margin: float, iau_margin: float, min_phase_margin: float, min_gain_margin: float
+):
+    from .tuning import Objective
+
+    return Objective(
+        itae_margin=itae_margin,
+        iau_margin=iau_margin,
+        min_phase_margin=min_phase_margin,
+        min_gain_margin_db=min_gain_margin,
+    )
+
+
 @cli.command()
 @click.option(
     "--method",
@@ -272,8 +324,7 @@ def _progress_bar(label: str):
     show_default=True,
     help="The gains whose ITAE and IAU the tuned gains must not exceed (by more than the margins).",
 )
-@click.option("--itae-margin", type=click.FloatRange(min=0), default=0.05, show_default=True)
-@click.option("--iau-margin", type=click.FloatRange(min=0), default=0.05, show_default=True)
+@_objective_options
 @click.option(
     "--option",
     "-o",
@@ -304,6 +355,8 @@ def tune(
     reference_gains: str,
     itae_margin: float,
     iau_margin: float,
+    min_phase_margin: float,
+    min_gain_margin: float,
     raw_options: tuple[str, ...],
     out_dir: str | None,
     as_json: bool,
@@ -311,7 +364,7 @@ def tune(
     """Tune K = [Kp_pos, Kp_vel, Ki_vel, PP2, PP3, f_H] on the twin."""
     from .study import tune as run_tune
     from .study import write_results
-    from .tuning import Objective, TuningProblem
+    from .tuning import TuningProblem
 
     cfg = _load_config(config_path)
     ref = _parse_reference(reference_text, cfg.control.T_s1)
@@ -333,7 +386,7 @@ def tune(
         Twin(cfg),
         ref,
         reference_gains=ref_gains,
-        objective=Objective(itae_margin=itae_margin, iau_margin=iau_margin),
+        objective=_objective(itae_margin, iau_margin, min_phase_margin, min_gain_margin),
     )
     bar, update = _progress_bar(f"{method} seed {seed}")
     with bar:
@@ -529,22 +582,7 @@ def _parse_measured(items: tuple[str, ...], methods: tuple[str, ...]) -> dict[st
     default="local",
     show_default=True,
 )
-@click.option("--itae-margin", type=click.FloatRange(min=0), default=0.05, show_default=True)
-@click.option("--iau-margin", type=click.FloatRange(min=0), default=0.05, show_default=True)
-@click.option(
-    "--min-phase-margin",
-    type=click.FloatRange(0, 90),
-    default=30.0,
-    show_default=True,
-    help="Least phase margin of both loops (deg; 0 = off).",
-)
-@click.option(
-    "--min-gain-margin",
-    type=click.FloatRange(0, 40),
-    default=6.0,
-    show_default=True,
-    help="Least gain margin of both loops (dB; 0 = off).",
-)
+@_objective_options
 @click.option(
     "--out",
     "out_dir",
@@ -574,7 +612,6 @@ def compare(
     from .report import render_report
     from .study import MachineDeviation
     from .study import compare as run_compare
-    from .tuning import Objective
 
     cfg = _load_config(config_path)
     ref = _parse_reference(reference_text, cfg.control.T_s1)
@@ -591,12 +628,7 @@ def compare(
     except ValueError as exc:
         raise UserError(f"--machine: {exc}") from None
     measured = _parse_measured(measured_items, names)
-    objective = Objective(
-        itae_margin=itae_margin,
-        iau_margin=iau_margin,
-        min_phase_margin=min_phase_margin,
-        min_gain_margin_db=min_gain_margin,
-    )
+    objective = _objective(itae_margin, iau_margin, min_phase_margin, min_gain_margin)
     bar = Progress(
         TextColumn("[bold]{task.description:<18}"),
         BarColumn(),
