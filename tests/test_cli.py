@@ -105,3 +105,18 @@ def test_console_script_exit_status():
         text=True,
     )
     assert proc.returncode == 2 and proc.stderr.startswith("error: --gains")
+
+
+def test_an_interrupted_run_exits_with_130(capsys, monkeypatch):
+    """The status of a stop by Ctrl-C reaches the shell (click returns it, not raises it)."""
+    import twintune.study as study
+
+    real = study.tune
+
+    def interrupted(*args, **kw):
+        kw["progress"] = lambda p: (_ for _ in ()).throw(KeyboardInterrupt)
+        return real(*args, **kw)
+
+    monkeypatch.setattr(study, "tune", interrupted)
+    assert main(["tune", "--budget", "40", "--reference", "reversal"]) == 130
+    assert "(Ctrl-C)" in capsys.readouterr().out

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 import click
+import numpy as np
 from rich.console import Console
 from rich.table import Table
 
@@ -209,6 +210,117 @@ def _progress_bar(label: str):
     return bar, update
 
 
+_STORE_OPTIONS = [
+    click.option(
+        "--store",
+        "store_url",
+        default=None,
+        metavar="URL",
+        help="Record every evaluation in a study store, e.g. sqlite:///study.db.",
+    ),
+    click.option(
+        "--study", "study_name", default=None, metavar="NAME", help="The study's name in the store."
+    ),
+    click.option(
+        "--resume",
+        is_flag=True,
+        help="Continue the study NAME where it stopped (settings not given on the "
+        "command line are taken from the store).",
+    ),
+]
+
+
+def _store_options(f):
+    for option in reversed(_STORE_OPTIONS):
+        f = option(f)
+    return f
+
+
+def _open_study(
+    command: str,
+    store_url: str | None,
+    study_name: str | None,
+    resume: bool,
+    args: dict[str, Any],
+    config_path: str | None,
+    extra: dict[str, Any],
+):
+    """Open the store and the study; on --resume, fill in the stored settings.
+
+    Returns (store, study, args, config); store and study are None without --store.
+    """
+    from .study import Store, StoreError
+
+    if store_url is None:
+        if study_name or resume:
+            raise UserError("--study and --resume need --store URL")
+        return None, None, args, _load_config(config_path)
+    if not study_name:
+        raise UserError("--store needs --study NAME")
+    try:
+        store = Store(store_url)
+    except StoreError as exc:
+        raise UserError(f"--store: {exc}") from None
+    study = store.study(study_name)
+    ctx = click.get_current_context()
+    if resume:
+        if study is None:
+            store.close()
+            raise UserError(
+                f"--resume: there is no study {study_name!r} in {store_url}; drop "
+                "--resume to start it"
+            )
+        prov = study.provenance
+        if prov.get("command") != command:
+            store.close()
+            raise UserError(
+                f"--resume: study {study_name!r} was made by `twintune "
+                f"{prov.get('command')}`, not `twintune {command}`"
+            )
+        for key, stored in prov["args"].items():
+            given = ctx.get_parameter_source(key) == click.core.ParameterSource.COMMANDLINE
+            current = json.loads(json.dumps(args.get(key)))
+            if given and current != stored:
+                store.close()
+                raise UserError(
+                    f"--{key.replace('_', '-')}: study {study_name!r} was started "
+                    f"with {stored!r}, got {current!r}; drop the option to resume "
+                    "with the stored value"
+                )
+            args[key] = stored
+        cfg = TwinConfig.from_toml_string(prov["config_toml"], source=f"study {study_name}")
+        if config_path is not None and _load_config(config_path) != cfg:
+            store.close()
+            raise UserError(
+                f"--config: {config_path} differs from the configuration study "
+                f"{study_name!r} was started with"
+            )
+        store.set_study_state(study.id, "running")
+        return store, store.study(study_name), args, cfg
+    cfg = _load_config(config_path)
+    from . import __version__
+
+    provenance = {
+        "command": command,
+        "args": json.loads(json.dumps(args)),
+        "config_toml": cfg.to_toml(),
+        "twintune_version": __version__,
+        "python": sys.version.split()[0],
+    } | extra
+    try:
+        study = store.create_study(study_name, provenance)
+    except StoreError as exc:
+        store.close()
+        raise UserError(f"--study: {exc}") from None
+    return store, study, args, cfg
+
+
+def _close_study(store, study, interrupted: bool) -> None:
+    if store is not None:
+        store.set_study_state(study.id, "interrupted" if interrupted else "finished")
+        store.close()
+
+
 _OBJECTIVE_OPTIONS = [
     click.option(
         "--itae-margin",
@@ -341,6 +453,7 @@ def _objective(
     help="Write results.json into this folder.",
 )
 @click.option("--json", "as_json", is_flag=True, help="Print results.json to stdout.")
+@_store_options
 def tune(
     method: str,
     pop_size: int | None,
@@ -360,13 +473,52 @@ def tune(
     raw_options: tuple[str, ...],
     out_dir: str | None,
     as_json: bool,
+    store_url: str | None,
+    study_name: str | None,
+    resume: bool,
 ) -> None:
     """Tune K = [Kp_pos, Kp_vel, Ki_vel, PP2, PP3, f_H] on the twin."""
     from .study import tune as run_tune
     from .study import write_results
     from .tuning import TuningProblem
 
-    cfg = _load_config(config_path)
+    args = {
+        "method": method,
+        "pop_size": pop_size,
+        "iterations": iterations,
+        "budget": budget,
+        "seed": seed,
+        "reference_text": reference_text,
+        "reference_gains": reference_gains,
+        "itae_margin": itae_margin,
+        "iau_margin": iau_margin,
+        "min_phase_margin": min_phase_margin,
+        "min_gain_margin": min_gain_margin,
+        "raw_options": list(raw_options),
+    }
+    store, study, args, cfg = _open_study(
+        "tune",
+        store_url,
+        study_name,
+        resume,
+        args,
+        config_path,
+        {"executor": executor, "seeds": [seed]},
+    )
+    method, pop_size, iterations, budget = (
+        args["method"],
+        args["pop_size"],
+        args["iterations"],
+        args["budget"],
+    )
+    seed, reference_text, reference_gains = (
+        args["seed"],
+        args["reference_text"],
+        args["reference_gains"],
+    )
+    itae_margin, iau_margin = args["itae_margin"], args["iau_margin"]
+    min_phase_margin, min_gain_margin = args["min_phase_margin"], args["min_gain_margin"]
+    raw_options = tuple(args["raw_options"])
     ref = _parse_reference(reference_text, cfg.control.T_s1)
     ref_gains = _parse_gains(reference_gains)
     options = dict(_parse_option(o) for o in raw_options)
@@ -402,7 +554,10 @@ def tune(
             options=options,
             progress=update,
             catch_interrupt=True,
+            store=store,
+            study=study,
         )
+    _close_study(store, study, run.interrupted)
     path = write_results(run, out_dir) if out_dir else None
     if as_json:
         click.echo(json.dumps(run.to_dict(), indent=2))
@@ -591,6 +746,7 @@ def _parse_measured(items: tuple[str, ...], methods: tuple[str, ...]) -> dict[st
     show_default=True,
     help="Folder for results.json, the figures and the report.",
 )
+@_store_options
 def compare(
     config_path: str | None,
     methods: str,
@@ -605,6 +761,9 @@ def compare(
     min_phase_margin: float,
     min_gain_margin: float,
     out_dir: str,
+    store_url: str | None,
+    study_name: str | None,
+    resume: bool,
 ) -> None:
     """Fine Tune against GWO (and peers) on the twin and on the machine, with the report."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
@@ -613,7 +772,24 @@ def compare(
     from .study import MachineDeviation
     from .study import compare as run_compare
 
-    cfg = _load_config(config_path)
+    args = {
+        "methods": methods,
+        "seeds": seeds,
+        "budget": budget,
+        "reference_text": reference_text,
+        "machine_path": machine_path,
+        "itae_margin": itae_margin,
+        "iau_margin": iau_margin,
+        "min_phase_margin": min_phase_margin,
+        "min_gain_margin": min_gain_margin,
+    }
+    store, study, args, cfg = _open_study(
+        "compare", store_url, study_name, resume, args, config_path, {"executor": executor}
+    )
+    methods, seeds, budget = args["methods"], args["seeds"], args["budget"]
+    reference_text, machine_path = args["reference_text"], args["machine_path"]
+    itae_margin, iau_margin = args["itae_margin"], args["iau_margin"]
+    min_phase_margin, min_gain_margin = args["min_phase_margin"], args["min_gain_margin"]
     ref = _parse_reference(reference_text, cfg.control.T_s1)
     names = tuple(m.strip() for m in methods.split(",") if m.strip())
     allowed = ["finetune", *METHODS]
@@ -671,7 +847,10 @@ def compare(
             executor=executor,
             measured=measured,
             on_event=on_event,
+            store=store,
+            study=study,
         )
+    _close_study(store, study, comp.interrupted)
     if not comp.runs:
         raise click.exceptions.Exit(130)
     comp.save(out_dir)
@@ -844,6 +1023,175 @@ def indices(csv_path: str, as_json: bool) -> None:
 
 
 @cli.group()
+def studies() -> None:
+    """Look into a study store (read-only; works while a run is writing)."""
+
+
+def _read_store(url: str):
+    from .study import Store, StoreError
+
+    try:
+        return Store(url, readonly=True)
+    except StoreError as exc:
+        raise UserError(f"{exc}") from None
+
+
+@studies.command("list")
+@click.argument("store_url", metavar="URL")
+@click.option("--json", "as_json", is_flag=True)
+def studies_list(store_url: str, as_json: bool) -> None:
+    """The studies in the store at URL (sqlite:///path.db)."""
+    with _read_store(store_url) as st:
+        rows = []
+        for study in st.studies():
+            runs = st.runs(study.id)
+            n = sum(st.counts(r.id)[0] for r in runs)
+            rows.append(
+                {
+                    "name": study.name,
+                    "state": study.state,
+                    "command": study.provenance.get("command"),
+                    "runs": len(runs),
+                    "evaluations": n,
+                    "started": study.started,
+                    "ended": study.ended,
+                }
+            )
+    if as_json:
+        click.echo(json.dumps(rows, indent=2))
+        return
+    table = Table()
+    for col in ("name", "state", "command", "runs", "evaluations", "started", "ended"):
+        table.add_column(col, justify="right" if col in ("runs", "evaluations") else "left")
+    for r in rows:
+        table.add_row(
+            *[
+                str(r[c] if r[c] is not None else "")
+                for c in ("name", "state", "command", "runs", "evaluations", "started", "ended")
+            ]
+        )
+    _out.print(table)
+
+
+def _study_or_fail(st, name: str):
+    study = st.study(name)
+    if study is None:
+        names = ", ".join(s.name for s in st.studies()) or "none"
+        raise UserError(f"there is no study {name!r} in {st.url}; studies: {names}")
+    return study
+
+
+@studies.command("show")
+@click.argument("store_url", metavar="URL")
+@click.argument("name")
+@click.option("--json", "as_json", is_flag=True)
+def studies_show(store_url: str, name: str, as_json: bool) -> None:
+    """A study's provenance and its runs: state, evaluations and best point so far."""
+    with _read_store(store_url) as st:
+        study = _study_or_fail(st, name)
+        runs = []
+        for r in st.runs(study.id):
+            n, it = st.counts(r.id)
+            best = None
+            batches = st.batches(r.id)
+            if batches:
+                X = np.vstack([b[0] for b in batches.values()])
+                c = np.concatenate([b[1] for b in batches.values()])
+                M = np.vstack([b[2] for b in batches.values()])
+                i = int(np.argmin(c))
+                best = {
+                    "cost": float(c[i]),
+                    "max_error": float(M[i, 0]),
+                    "gains": dict(zip(GAIN_NAMES, X[i].tolist(), strict=True)),
+                }
+            elif r.result:
+                best = {
+                    "cost": r.result.get("best_cost"),
+                    "max_error": r.result.get("metrics", {}).get("max_error"),
+                    "gains": r.result.get("best_gains"),
+                }
+            runs.append(
+                {
+                    "method": r.method,
+                    "seed": r.seed,
+                    "state": r.state,
+                    "evaluations": n,
+                    "iterations": n and it,
+                    "best": best,
+                    "started": r.started,
+                    "ended": r.ended,
+                }
+            )
+    info = {
+        "name": study.name,
+        "state": study.state,
+        "started": study.started,
+        "ended": study.ended,
+        "provenance": {k: v for k, v in study.provenance.items() if k != "config_toml"},
+        "runs": runs,
+    }
+    if as_json:
+        click.echo(json.dumps(info, indent=2))
+        return
+    p = study.provenance
+    _out.print(
+        f"study [bold]{study.name}[/]: {study.state}, `twintune {p.get('command')}`, "
+        f"twintune {p.get('twintune_version')}, started {study.started}"
+        + (f", ended {study.ended}" if study.ended else "")
+    )
+    table = Table()
+    for col in ("method", "seed", "state", "evaluations", "best cost", "best maxE (um)"):
+        table.add_column(col, justify="left" if col in ("method", "state") else "right")
+    for r in runs:
+        b = r["best"] or {}
+        table.add_row(
+            r["method"],
+            str(r["seed"]),
+            r["state"],
+            str(r["evaluations"]),
+            f"{b['cost']:.4g}" if b.get("cost") is not None else "",
+            f"{b['max_error'] * 1e6:.3f}" if b.get("max_error") is not None else "",
+        )
+    _out.print(table)
+
+
+@studies.command("export")
+@click.argument("store_url", metavar="URL")
+@click.argument("name")
+@click.option(
+    "--csv",
+    "as_csv",
+    is_flag=True,
+    required=True,
+    help="Every evaluation as CSV (the only format for now).",
+)
+@click.option(
+    "--output",
+    "-o",
+    "output",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="Write to this file instead of standard output.",
+)
+def studies_export(store_url: str, name: str, as_csv: bool, output: str | None) -> None:
+    """Every evaluation of a study: method, seed, iteration, index, gains, cost, metrics."""
+    import csv
+    import io
+
+    with _read_store(store_url) as st:
+        cols, rows = st.evaluation_rows(_study_or_fail(st, name).id)
+    buf = io.StringIO()
+    writer = csv.writer(buf)
+    writer.writerow(cols)
+    writer.writerows(rows)
+    if output:
+        Path(output).write_text(buf.getvalue(), encoding="utf-8")
+        _out.print(f"{len(rows)} evaluations written to {output}")
+    else:
+        click.echo(buf.getvalue(), nl=False)
+
+
+@cli.group()
 def config() -> None:
     """Inspect the twin's configuration."""
 
@@ -861,11 +1209,29 @@ def config_show(config_path: str | None) -> None:
     click.echo(_load_config(config_path).to_toml(), nl=False)
 
 
+def _stop_on_sigterm() -> None:
+    """SIGTERM (what batch schedulers and `kill` send) stops a run as Ctrl-C does: the
+    batch in flight is dropped and what was found is written."""
+    import signal
+    import threading
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt
+
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, handler)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the exit status instead of exiting."""
     args = list(sys.argv[1:] if argv is None else argv)
+    if argv is None:  # as a program, not when called from Python
+        _stop_on_sigterm()
     try:
-        cli.main(args=args, prog_name="twintune", standalone_mode=False)
+        # without standalone mode click *returns* the status of an Exit (e.g. 130)
+        status = cli.main(args=args, prog_name="twintune", standalone_mode=False)
+        if isinstance(status, int):
+            return status
     except click.exceptions.Exit as exc:
         return int(exc.exit_code)
     except (click.exceptions.Abort, KeyboardInterrupt):

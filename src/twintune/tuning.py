@@ -210,6 +210,25 @@ class TuningProblem:
             margins=marg,
         )
 
+    def evaluate_packed(self, X: Any) -> np.ndarray:
+        """(n, 11) rows of [cost, *METRIC_COLUMNS] (aborted as 0/1): what a store records,
+        in one array so that executors can return it from any worker."""
+        e = self.evaluate(X)
+        m = e.metrics
+        cols = [
+            m.max_error,
+            m.itae,
+            m.iae,
+            m.ise,
+            m.rms_error,
+            m.iau,
+            m.max_current,
+            m.saturation,
+            m.aborted.astype(float),
+            m.duration,
+        ]
+        return np.column_stack([e.costs, *cols])
+
     def loop_margins(self, X: Any) -> dict[str, np.ndarray]:
         """Phase (deg) and gain (dB) margins of the velocity and position loops of each row
         of X, on the twin's linearisation."""

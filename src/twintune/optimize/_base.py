@@ -300,6 +300,30 @@ class Optimizer(ABC):
             status=status,
         )
 
+    def state_dict(self) -> dict[str, Any] | None:
+        """The optimizer's full state after the last ``tell`` (JSON-ready), for checkpoints.
+
+        None for methods whose state lives inside a wrapped library; their runs are resumed
+        by replaying them from the seed.
+        """
+        state = self._state()
+        if state is None:
+            return None
+        common = {
+            "nfev": self.nfev,
+            "nit": self.nit,
+            "best_f": self.best_f,
+            "best_x": None if self.best_x is None else self.best_x.tolist(),
+            "rng": self.rng.bit_generator.state,
+        }
+        return common | {
+            k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in state.items()
+        }
+
+    def _state(self) -> dict[str, Any] | None:
+        """The method's own state variables; None where a library holds them."""
+        return None
+
     def close(self) -> None:  # noqa: B027 - optional hook, a no-op by default
         """Release what the optimizer holds (threads of wrapped libraries)."""
 
@@ -393,6 +417,7 @@ def minimize(
     record_points: bool = False,
     nan_policy: str = "raise",
     catch_interrupt: bool = False,
+    on_tell: Callable[[Optimizer], None] | None = None,
     **options: Any,
 ) -> OptimizeResult:
     """Minimize ``fun`` over the box ``bounds`` with one of the methods in ``METHODS``.
@@ -418,6 +443,8 @@ def minimize(
     catch_interrupt : bool
         Turn a Ctrl-C (KeyboardInterrupt) into the end of the run: the batch in flight is
         dropped and the result so far returned with ``status='interrupted'``.
+    on_tell : callable, optional
+        ``on_tell(optimizer)`` after every tell, before the callback (checkpoints use it).
     **options
         Method-specific settings (e.g. ``variant`` for GWO); unknown names are errors.
 
@@ -448,6 +475,8 @@ def minimize(
         while not opt.stop():
             X = opt.ask()
             opt.tell(X, ex.evaluate(batch_fun, X))
+            if on_tell is not None:
+                on_tell(opt)
             if callback is not None:
                 try:
                     stop = callback(opt.result(time.perf_counter() - t0))

@@ -82,6 +82,13 @@ class GreyWolf(Optimizer):
         r = self.rng.random((self.pop_size, self.dim, 6))
         _move_pack(self.positions, self.leaders, r, a)
 
+    def _state(self) -> dict[str, Any]:
+        return {
+            "positions": self.positions,
+            "leaders": self.leaders,
+            "leader_costs": self.leader_costs,
+        }
+
 
 # The pack's update is a few dozen operations on a (20, 6) array; as numpy calls their
 # overhead would dominate the optimizer's cost, so the two steps are compiled.

@@ -87,3 +87,6 @@ class ParticleSwarm(Optimizer):
         V[clipped] = 0.0
         self.X = np.clip(X_new, self.lower, self.upper)
         self.V = V
+
+    def _state(self) -> dict[str, Any]:
+        return {"X": self.X, "V": self.V, "P": self.P, "P_cost": self.P_cost}

@@ -51,3 +51,6 @@ class RandomSearch(Optimizer):
 
     def _tell(self, X: np.ndarray, f: np.ndarray) -> None:
         pass
+
+    def _state(self) -> dict[str, Any]:
+        return {}

@@ -42,6 +42,12 @@ def _chunks(X: np.ndarray, n_chunks: int, chunk_size: int | None) -> list[np.nda
     return [X[i : i + size] for i in range(0, n, size)]
 
 
+def _join(parts: list) -> np.ndarray:
+    """The chunks' results in order: costs (n,) or rows of several values (n, k)."""
+    arrays = [np.asarray(p, dtype=float) for p in parts]
+    return np.concatenate([a.reshape(-1) if a.ndim <= 1 else a for a in arrays], axis=0)
+
+
 def _limit_threads(threads: int | None) -> None:
     """Keep one worker from using every core when several share a machine."""
     if threads is None:
@@ -140,7 +146,7 @@ class ProcessExecutor(Executor):
     def evaluate(self, fun: BatchFun, X: np.ndarray) -> np.ndarray:
         pool = self._pool_for(fun)
         parts = list(pool.map(_eval_in_worker, _chunks(X, self.workers, self.chunk_size)))
-        return np.concatenate([np.asarray(p, dtype=float).reshape(-1) for p in parts])
+        return _join(parts)
 
     def close(self) -> None:
         if self._pool is not None:
@@ -214,7 +220,7 @@ class DaskExecutor(Executor):
         chunks = _chunks(X, self.n_workers, self.chunk_size)
         futures = self.client.map(_eval_chunk, [self._fun_future] * len(chunks), chunks, pure=False)
         parts = self.client.gather(futures)
-        return np.concatenate([np.asarray(p, dtype=float).reshape(-1) for p in parts])
+        return _join(parts)
 
     def close(self) -> None:
         if self._own_client and getattr(self, "client", None) is not None:
@@ -261,7 +267,7 @@ class RayExecutor(Executor):
             self._fun = fun
         n = max(1, int(ray.cluster_resources().get("CPU", 1)))
         refs = [self._remote.remote(self._fun_ref, c) for c in _chunks(X, n, self.chunk_size)]
-        return np.concatenate([np.asarray(p, dtype=float).reshape(-1) for p in ray.get(refs)])
+        return _join(ray.get(refs))
 
     def close(self) -> None:
         self._fun_ref = None

@@ -3,6 +3,7 @@
 from ._compare import INDICES, PAPER, Comparison, MethodRun, compare
 from ._machine import MachineDeviation, machine_config
 from ._measured import MeasuredRun, read_measured
+from ._store import Store, StoreError
 from ._tune import Progress, TuningRun, improvement, run_from_fine_tune, tune, write_results
 
 __all__ = [
@@ -18,6 +19,8 @@ __all__ = [
     "improvement",
     "machine_config",
     "read_measured",
+    "Store",
+    "StoreError",
     "run_from_fine_tune",
     "tune",
     "write_results",

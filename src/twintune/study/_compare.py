@@ -28,7 +28,7 @@ from ..tuning import Objective, TuningProblem
 from ..twin import GAIN_NAMES, Gains, Twin, TwinConfig
 from ._machine import MachineDeviation, machine_config
 from ._measured import MeasuredRun
-from ._tune import improvement, run_from_fine_tune, tune
+from ._tune import TuningRun, fine_tune_settings, improvement, run_from_fine_tune, tune
 
 __all__ = ["MethodRun", "Comparison", "compare", "PAPER", "INDICES"]
 
@@ -226,6 +226,8 @@ def compare(
     executor: Any = None,
     measured: dict[str, MeasuredRun] | None = None,
     on_event: Event | None = None,
+    store: Any = None,
+    study: Any = None,
 ) -> Comparison:
     """Run the study; see the module docstring.
 
@@ -267,13 +269,27 @@ def compare(
                 if method == "finetune":
                     from ..finetune import TwinMachine, fine_tune
 
-                    ft = fine_tune(TwinMachine(twin, seed=seed), seed=seed)
+                    record = None
+                    if store is not None and study is not None:
+                        record = store.run(
+                            study.id, "finetune", seed, fine_tune_settings(twin.config, seed, {})
+                        )
+                    done = record is not None and record.state == "finished" and record.result
+                    if done:
+                        run = TuningRun.from_dict(record.result)  # finished before: not rerun
+                        gains = run.gains
+                    else:
+                        ft = fine_tune(TwinMachine(twin, seed=seed), seed=seed)
+                        gains = ft.gains
                     if problem is None:  # the first FT result is what the others must keep
                         problem = TuningProblem(
-                            twin, reference, objective=objective, reference_gains=ft.gains
+                            twin, reference, objective=objective, reference_gains=gains
                         )
                         constraint_source = f"finetune (seed {seed})"
-                    run = run_from_fine_tune(problem, ft, seed=seed)
+                    if not done:
+                        run = run_from_fine_tune(problem, ft, seed=seed)
+                        if record is not None:
+                            store.finish_run(record.id, run.to_dict())
                 else:
                     if problem is None:
                         problem = TuningProblem(twin, reference, objective=objective)
@@ -284,6 +300,8 @@ def compare(
                         budget=budget,
                         executor=executor,
                         progress=lambda p, m=method, s=seed: emit("progress", m, s, p),
+                        store=store,
+                        study=study,
                     )
                 raw.append((method, seed, run))
                 emit("done", method, seed, run)

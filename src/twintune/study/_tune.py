@@ -19,6 +19,7 @@ from ..optimize import OptimizeResult, check_options, minimize
 from ..optimize.executors import Executor, make_executor
 from ..tuning import TuningProblem
 from ..twin import GAIN_NAMES, GAIN_UNITS, Gains
+from ._store import METRIC_COLUMNS, RunRecord, Store, StoreError, StudyRecord
 
 __all__ = ["TuningRun", "Progress", "tune", "improvement", "write_results"]
 
@@ -67,6 +68,41 @@ class TuningRun:
             for k in ("max_error", "itae", "iau")
         }
 
+    @classmethod
+    def from_dict(cls, d: dict[str, Any], problem: TuningProblem | None = None) -> TuningRun:
+        """A run from its ``to_dict`` form (as results.json and the store keep it)."""
+        from ..optimize import History
+
+        h = d["history"]
+        result = OptimizeResult(
+            x=np.array([d["best_gains"][n] for n in GAIN_NAMES]),
+            fun=d["best_cost"],
+            nfev=d["nfev"],
+            nit=d["nit"],
+            success=not d["interrupted"],
+            message=d["message"],
+            history=History(best=list(h["best_cost"]), nfev=list(h["nfev"])),
+            method=d["method"],
+            seed=d["seed"],
+            wall_time=d["wall_time_s"],
+            status="interrupted" if d["interrupted"] else "finished",
+        )
+        return cls(
+            method=d["method"],
+            seed=d["seed"],
+            gains=Gains(**d["best_gains"]),
+            cost=d["best_cost"],
+            metrics=Metrics(**d["metrics"]),
+            reference_gains=Gains(**d["reference_gains"]),
+            reference_metrics=Metrics(**d["reference_metrics"]),
+            result=result,
+            touching_bounds=list(d["touching_bounds"]),
+            best_max_error_history=list(h["best_max_error"]),
+            executor=d["executor"],
+            settings=dict(d["settings"]),
+            interrupted=d["interrupted"],
+        )
+
     def to_dict(self) -> dict[str, Any]:
         r = self.result
         return {
@@ -109,19 +145,39 @@ def tune(
     options: dict[str, Any] | None = None,
     progress: Callable[[Progress], None] | None = None,
     catch_interrupt: bool = False,
+    store: Store | None = None,
+    study: StudyRecord | None = None,
 ) -> TuningRun:
     """Tune the problem's gains with ``method``; the defaults are the paper's 20 x 100 GWO.
 
     ``progress`` is called after every iteration. With ``catch_interrupt`` a Ctrl-C ends the
     run after the batch in flight and returns what was found so far (``interrupted=True``).
+    With a ``store`` and a ``study``, every batch is committed as it is evaluated, and a run
+    the store already holds is resumed: its committed batches are replayed, not evaluated
+    again, and a finished run is returned as stored.
     """
     options = dict(options or {})
     if method == "finetune":
-        return _fine_tune_run(problem, seed=seed, options=options, progress=progress)
+        return _fine_tune_run(
+            problem, seed=seed, options=options, progress=progress, store=store, study=study
+        )
     if method == "nelder-mead" and "x0" not in options:
         options["x0"] = problem.reference_gains.to_array()  # the technician's start point
+    cls = check_options(method, {"seed": seed, **options})
+    pop_size, opt_budget, n_iter = cls.plan(pop_size, iterations, budget)
     own = not isinstance(executor, Executor)
     ex = make_executor(executor, **(executor_options or {})) if own else executor
+    recorder = None
+    if store is not None and study is not None:
+        settings = _run_settings(problem, method, seed, pop_size, n_iter, opt_budget, options)
+        record = store.run(study.id, method, seed, settings)
+        if record.state == "finished" and record.result is not None:
+            if own:
+                ex.close()
+            return TuningRun.from_dict(record.result, problem)
+        recorder = _RecordingExecutor(ex, problem, store, record)
+        if record.state != "running":
+            store.set_run_state(record.id, "running")
     best_x: np.ndarray | None = None
     best_e = float("nan")
     history_e: list[float] = []
@@ -131,15 +187,18 @@ def tune(
         nonlocal best_x, best_e
         if r.x is not None and (best_x is None or not np.array_equal(r.x, best_x)):
             best_x = r.x.copy()
-            best_e = float(problem.evaluate(best_x[None]).metrics.max_error[0])
+            row = recorder.lookup(best_x) if recorder is not None else None
+            best_e = (
+                float(row[1])
+                if row is not None
+                else float(problem.evaluate(best_x[None]).metrics.max_error[0])
+            )
         history_e.append(best_e)
         if progress is not None:
             progress(
                 Progress(method, seed, r.nfev, opt_budget, r.fun, best_e, time.perf_counter() - t0)
             )
 
-    cls = check_options(method, {"seed": seed, **options})
-    pop_size, opt_budget, n_iter = cls.plan(pop_size, iterations, budget)
     try:
         result = minimize(
             problem,
@@ -149,9 +208,10 @@ def tune(
             budget=opt_budget,
             pop_size=pop_size,
             vectorized=True,
-            executor=ex,
+            executor=ex if recorder is None else recorder,
             callback=on_iteration,
             catch_interrupt=catch_interrupt,
+            on_tell=None if recorder is None else recorder.on_tell,
             **options,
         )
     finally:
@@ -159,13 +219,15 @@ def tune(
             ex.close()
     if result.x is None:
         raise RuntimeError("the run was interrupted before its first evaluation")
-    best = problem.evaluate(result.x[None])
-    return TuningRun(
+    row = recorder.lookup(result.x) if recorder is not None else None
+    if row is None:
+        row = problem.evaluate_packed(result.x[None])[0]
+    run = TuningRun(
         method=method,
         seed=seed,
         gains=Gains.from_array(result.x),
-        cost=float(best.costs[0]),
-        metrics=best.metrics[0],
+        cost=float(row[0]),
+        metrics=_metrics_from_row(row[1:], problem.reference.T_s1),
         reference_gains=problem.reference_gains,
         reference_metrics=problem.reference_metrics,
         result=result,
@@ -190,6 +252,112 @@ def tune(
         },
         interrupted=result.status == "interrupted",
     )
+    if recorder is not None:
+        if run.interrupted:
+            store.set_run_state(recorder.record.id, "interrupted")
+        else:
+            store.finish_run(recorder.record.id, run.to_dict())
+    return run
+
+
+def _metrics_from_row(row: np.ndarray, T_s1: float) -> Metrics:
+    values = dict(zip(METRIC_COLUMNS, (float(v) for v in row), strict=True))
+    values["aborted"] = bool(values["aborted"])
+    return Metrics(**values)
+
+
+def _run_settings(
+    problem: TuningProblem,
+    method: str,
+    seed: int | None,
+    pop_size: int,
+    iterations: int,
+    budget: int,
+    options: dict[str, Any],
+) -> dict[str, Any]:
+    """What makes a run the same run: a stored run resumes only with these unchanged."""
+    return {
+        "method": method,
+        "seed": seed,
+        "pop_size": pop_size,
+        "iterations": iterations,
+        "budget": budget,
+        "options": {
+            k: (np.asarray(v).tolist() if isinstance(v, np.ndarray) else v)
+            for k, v in options.items()
+        },
+        "reference": problem.reference.name,
+        "reference_samples": problem.reference.n,
+        "bounds": problem.bounds.tolist(),
+        "objective": dict(vars(problem.objective)),
+        "reference_gains": problem.reference_gains.to_array().tolist(),
+        "config_toml": problem.twin.config.to_toml(),
+    }
+
+
+class _RecordingExecutor(Executor):
+    """Evaluates new batches (cost and all metrics) and commits them with the checkpoint;
+    answers batches the store already holds without evaluating them (a resumed run)."""
+
+    name = "recording"
+
+    def __init__(
+        self, inner: Executor, problem: TuningProblem, store: Store, record: RunRecord
+    ) -> None:
+        self.inner, self.problem, self.store, self.record = inner, problem, store, record
+        self.name = inner.name
+        self.batches = store.batches(record.id)
+        self.checkpoints = store.checkpoints(record.id)
+        self.iteration = 0
+        self.replayed = 0
+        self.evaluated = 0
+        self._pending: tuple[np.ndarray, np.ndarray] | None = None
+        self._rows: dict[bytes, np.ndarray] = {}
+
+    def lookup(self, x: np.ndarray) -> np.ndarray | None:
+        """[cost, *metrics] of a point this run evaluated or replayed."""
+        return self._rows.get(np.asarray(x, dtype=float).tobytes())
+
+    def evaluate(self, fun: Callable, X: np.ndarray) -> np.ndarray:
+        it = self.iteration
+        stored = self.batches.get(it)
+        if stored is not None:
+            Xs, costs, metrics = stored
+            if Xs.shape != X.shape or not np.array_equal(Xs, X):
+                raise StoreError(
+                    f"the resumed run asked at iteration {it} for other points than the store "
+                    "holds; it was not written by this version with these settings"
+                )
+            packed = np.column_stack([costs, metrics])
+            self.replayed += X.shape[0]
+        else:
+            packed = np.asarray(self.inner.evaluate(self.problem.evaluate_packed, X))
+            self._pending = (X.copy(), packed)
+            self.evaluated += X.shape[0]
+        for x, row in zip(X, packed, strict=True):
+            self._rows[x.tobytes()] = row
+        return packed[:, 0]
+
+    def on_tell(self, opt: Any) -> None:
+        it = self.iteration
+        self.iteration += 1
+        state = opt.state_dict()
+        if self._pending is not None:
+            X, packed = self._pending
+            self._pending = None
+            self.store.record(self.record.id, it, X, packed[:, 0], packed[:, 1:], state, opt.nfev)
+            return
+        stored = self.checkpoints.get(it)
+        if stored is not None and stored[1] is not None and state is not None:
+            if json.loads(json.dumps(state)) != stored[1]:
+                raise StoreError(
+                    f"the resumed run's optimizer state differs from the "
+                    f"checkpoint at iteration {it}; the store was written by "
+                    "another version or with other settings"
+                )
+
+    def close(self) -> None:
+        self.inner.close()
 
 
 def _fine_tune_run(
@@ -198,8 +366,13 @@ def _fine_tune_run(
     seed: int | None,
     options: dict[str, Any],
     progress: Callable[[Progress], None] | None,
+    store: Store | None = None,
+    study: StudyRecord | None = None,
 ) -> TuningRun:
-    """Fine Tune through the same interface: its experiments count as its evaluations."""
+    """Fine Tune through the same interface: its experiments count as its evaluations.
+
+    With a store, the finished result is stored (FT's experiments are not twin candidates;
+    the procedure is short and deterministic, so an interrupted FT simply runs again)."""
     import dataclasses
 
     from ..finetune import FineTuneSettings, TwinMachine, fine_tune
@@ -211,9 +384,29 @@ def _fine_tune_run(
             f"finetune has no option {unknown[0]!r}; allowed options: {', '.join(allowed)}"
         )
     settings = FineTuneSettings(**options)
+    record = None
+    if store is not None and study is not None:
+        record = store.run(
+            study.id, "finetune", seed, fine_tune_settings(problem.twin.config, seed, options)
+        )
+        if record.state == "finished" and record.result is not None:
+            return TuningRun.from_dict(record.result, problem)
     s = 0 if seed is None else seed
     ft = fine_tune(TwinMachine(problem.twin, seed=s), settings, seed=s)
-    return run_from_fine_tune(problem, ft, seed=seed, options=options, progress=progress)
+    run = run_from_fine_tune(problem, ft, seed=seed, options=options, progress=progress)
+    if record is not None:
+        store.finish_run(record.id, run.to_dict())
+    return run
+
+
+def fine_tune_settings(config: Any, seed: int | None, options: dict[str, Any]) -> dict[str, Any]:
+    """What makes a Fine Tune run the same run, for the store."""
+    return {
+        "method": "finetune",
+        "seed": seed,
+        "options": dict(options),
+        "config_toml": config.to_toml(),
+    }
 
 
 def run_from_fine_tune(
