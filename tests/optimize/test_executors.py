@@ -84,3 +84,27 @@ def test_executor_by_name_in_minimize():
 def test_unreachable_scheduler_is_a_clear_error():
     with pytest.raises(ValueError, match="cannot reach the Dask scheduler at 'tcp://127.0.0.1:1'"):
         DaskExecutor("tcp://127.0.0.1:1")
+
+
+def test_ray_executor_gives_the_same_run(problem):
+    """Ray is an optional extra (pip install 'twintune[ray]'); tested where it is installed."""
+    pytest.importorskip("ray")
+    from twintune.optimize import RayExecutor
+
+    ray_ex = RayExecutor(workers=2)
+    try:
+        a = minimize(
+            problem,
+            problem.bounds,
+            "gwo",
+            seed=4,
+            pop_size=8,
+            iterations=4,
+            vectorized=True,
+            executor=ray_ex,
+        )
+    finally:
+        ray_ex.close()
+    b = minimize(problem, problem.bounds, "gwo", seed=4, pop_size=8, iterations=4, vectorized=True)
+    np.testing.assert_array_equal(a.x, b.x)
+    assert a.fun == b.fun and a.history.best == b.history.best

@@ -248,7 +248,8 @@ class RayExecutor(Executor):
         except ImportError:
             raise ValueError("the ray executor needs ray: pip install 'twintune[ray]'") from None
         self._ray = ray
-        if not ray.is_initialized():
+        self._started = not ray.is_initialized()  # shut down on close only what we started
+        if self._started:
             ray.init(
                 address=address,
                 num_cpus=None if address else workers,
@@ -271,6 +272,9 @@ class RayExecutor(Executor):
 
     def close(self) -> None:
         self._fun_ref = None
+        if self._started and self._ray.is_initialized():
+            self._ray.shutdown()
+            self._started = False
 
 
 EXECUTORS: dict[str, type[Executor]] = {
