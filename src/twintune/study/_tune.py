@@ -69,7 +69,7 @@ class TuningRun:
         }
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any], problem: TuningProblem | None = None) -> TuningRun:
+    def from_dict(cls, d: dict[str, Any]) -> TuningRun:
         """A run from its ``to_dict`` form (as results.json and the store keep it)."""
         from ..optimize import History
 
@@ -174,7 +174,7 @@ def tune(
         if record.state == "finished" and record.result is not None:
             if own:
                 ex.close()
-            return TuningRun.from_dict(record.result, problem)
+            return TuningRun.from_dict(record.result)
         recorder = _RecordingExecutor(ex, problem, store, record)
         if record.state != "running":
             store.set_run_state(record.id, "running")
@@ -390,7 +390,7 @@ def _fine_tune_run(
             study.id, "finetune", seed, fine_tune_settings(problem.twin.config, seed, options)
         )
         if record.state == "finished" and record.result is not None:
-            return TuningRun.from_dict(record.result, problem)
+            return TuningRun.from_dict(record.result)
     s = 0 if seed is None else seed
     ft = fine_tune(TwinMachine(problem.twin, seed=s), settings, seed=s)
     run = run_from_fine_tune(problem, ft, seed=seed, options=options, progress=progress)

@@ -165,11 +165,6 @@ class Twin:
         p[k.P_NSUB] = n_sub
         return p
 
-    @property
-    def parameter_vector(self) -> np.ndarray:
-        """The packed parameters the kernels see (a copy)."""
-        return self._p.copy()
-
     # --- common random numbers ----------------------------------------------------------
     def noise(self, n: int, seed: int | None = None) -> np.ndarray:
         """Standard-normal scale noise for ``n`` position samples, the same for every call.
